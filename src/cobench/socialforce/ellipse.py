@@ -65,9 +65,13 @@ class Ellipse:
             raise ValueError(f"Ellipse.center must have shape (d,), got {self.center.shape}")
         for name in ("axes", "mean", "latest"):
             if getattr(self, name).shape != (d,):
-                raise ValueError(f"Ellipse.{name} must have shape ({d},), got {getattr(self, name).shape}")
+                raise ValueError(
+                    f"Ellipse.{name} must have shape ({d},), got {getattr(self, name).shape}"
+                )
         if self.rotation.shape != (d, d):
-            raise ValueError(f"Ellipse.rotation must have shape ({d}, {d}), got {self.rotation.shape}")
+            raise ValueError(
+                f"Ellipse.rotation must have shape ({d}, {d}), got {self.rotation.shape}"
+            )
         if not np.all(self.axes > 0):
             raise ValueError(f"Ellipse.axes must be > 0, got {self.axes}")
         gram = self.rotation.T @ self.rotation
@@ -123,7 +127,9 @@ class Ellipse:
     def angle(self) -> float:
         """2-D only: direction of the major axis, radians from +x."""
         if self.dims != 2:
-            raise ValueError(f"Ellipse.angle is defined for 2-D ellipses, this one is {self.dims}-D")
+            raise ValueError(
+                f"Ellipse.angle is defined for 2-D ellipses, this one is {self.dims}-D"
+            )
         return math.atan2(float(self.rotation[1, 0]), float(self.rotation[0, 0]))
 
     def value(self, points: ArrayLike) -> FloatArray:
@@ -141,20 +147,22 @@ class Ellipse:
         """Half-size of the axis-aligned bounding box, per dimension."""
         return np.asarray(np.sqrt(((self.rotation * self.axes) ** 2).sum(axis=1)))
 
-    def rasterize(
-        self, origin: ArrayLike, resolution: float, shape: tuple[int, int]
-    ) -> FloatArray:
+    def rasterize(self, origin: ArrayLike, resolution: float, shape: tuple[int, int]) -> FloatArray:
         """2-D only: the force on a grid, shape ``(ny, nx)``.
 
-        Cell ``(i, j)`` holds ``value`` at ``origin + ((j + 0.5)·resolution, (i + 0.5)·resolution)``.
-        Only the cells under the ellipse's bounding box are computed, so the cost grows with the
-        ellipse, not with the grid.
+        Cell ``(i, j)`` holds ``value`` at
+        ``origin + ((j + 0.5)·resolution, (i + 0.5)·resolution)``. Only the cells under the
+        ellipse's bounding box are computed, so the cost grows with the ellipse, not the grid.
         """
         if self.dims != 2:
             raise ValueError(f"rasterize needs a 2-D ellipse, this one is {self.dims}-D")
         ox, oy = _grid_origin(origin)
-        if not (isinstance(resolution, int | float) and math.isfinite(resolution) and resolution > 0):
-            raise ValueError(f"resolution must be a finite number > 0 (m per cell), got {resolution!r}")
+        if not (
+            isinstance(resolution, int | float) and math.isfinite(resolution) and resolution > 0
+        ):
+            raise ValueError(
+                f"resolution must be a finite number > 0 (m per cell), got {resolution!r}"
+            )
         ny, nx = _grid_shape(shape)
         out = np.zeros((ny, nx), dtype=np.float64)
         hx, hy = self.half_extent()

@@ -68,7 +68,9 @@ class SocialForceEstimator:
             raise ValueError(f"times must have shape (n,), got {t.shape}")
         p = np.asarray(positions, dtype=np.float64)
         if p.shape != (t.shape[0], self.dims):
-            raise ValueError(f"positions must have shape ({t.shape[0]}, {self.dims}), got {p.shape}")
+            raise ValueError(
+                f"positions must have shape ({t.shape[0]}, {self.dims}), got {p.shape}"
+            )
         if t.shape[0] == 0:
             return
         if not np.all(np.isfinite(t)):

@@ -60,9 +60,7 @@ class SocialForceField:
         """Forget ``agent`` entirely (it left the team)."""
         self._estimators.pop(agent, None)
 
-    def ellipses(
-        self, now: float | None = None, exclude: Iterable[str] = ()
-    ) -> dict[str, Ellipse]:
+    def ellipses(self, now: float | None = None, exclude: Iterable[str] = ()) -> dict[str, Ellipse]:
         """Each agent's current ellipse; agents without one (too few samples) are left out."""
         skip = _agent_set(exclude)
         found = {}

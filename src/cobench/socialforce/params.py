@@ -68,7 +68,9 @@ class SocialForceParams:
         if self.min_axis < 0:
             raise ValueError(f"SocialForceParams.min_axis must be >= 0, got {self.min_axis!r}")
         if not (isinstance(self.lead, int | float) and math.isfinite(self.lead) and self.lead >= 0):
-            raise ValueError(f"SocialForceParams.lead must be a finite number >= 0, got {self.lead!r}")
+            raise ValueError(
+                f"SocialForceParams.lead must be a finite number >= 0, got {self.lead!r}"
+            )
         if isinstance(self.min_samples, bool) or not isinstance(self.min_samples, int):
             raise ValueError(
                 f"SocialForceParams.min_samples must be an int >= 1, got {self.min_samples!r}"
