@@ -1,0 +1,1 @@
+"""Experiments and scripted scenarios: deterministic inputs for demos, tests and studies."""
