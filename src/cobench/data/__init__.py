@@ -1,0 +1,1 @@
+"""Data files shipped with cobench (task definitions, trained skills); no code."""
