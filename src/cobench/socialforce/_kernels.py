@@ -32,10 +32,12 @@ def value_reference(
     points: FloatArray, center: FloatArray, inverse: FloatArray, step: bool, magnitude: float
 ) -> FloatArray:
     """Plain numpy evaluation: the definition the compiled kernels are tested against."""
-    local = (points - center) @ inverse.T
-    r2 = np.einsum("ij,ij->i", local, local)
-    if not np.all(np.isfinite(r2)):
+    if not np.all(np.isfinite(points)):
         raise ValueError("points must be finite (got NaN or infinity)")
+    with np.errstate(over="ignore", invalid="ignore"):
+        local = (points - center) @ inverse.T
+        r2 = np.einsum("ij,ij->i", local, local)
+    r2[~np.isfinite(r2)] = np.inf  # finite but astronomically far: outside every ellipse
     out: FloatArray = (r2 <= 1.0).astype(np.float64) if step else np.maximum(0.0, 1.0 - np.sqrt(r2))
     if magnitude != 1.0:
         out *= magnitude
@@ -89,7 +91,9 @@ def value(
         poison = kernels.block_2d(points.reshape(-1), center, inverse, step, magnitude, out)
     if poison != 0.0:
         bad = int(np.count_nonzero(~np.isfinite(points).all(axis=1)))
-        raise ValueError(f"points must be finite: {bad} of {n} contain NaN or infinity")
+        if bad:
+            raise ValueError(f"points must be finite: {bad} of {n} contain NaN or infinity")
+        out[~np.isfinite(out)] = 0.0  # finite points so far away that r² overflowed: outside
     return out
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cobench.socialforce import _kernels
-from cobench.socialforce.params import Falloff, SocialForceParams
+from cobench.socialforce.params import Falloff, SocialForceParams, is_finite_real
 
 FloatArray = NDArray[np.float64]
 
@@ -74,13 +74,20 @@ class Ellipse:
             )
         if not np.all(self.axes > 0):
             raise ValueError(f"Ellipse.axes must be > 0, got {self.axes}")
+        if np.any(np.diff(self.axes) > 0):
+            raise ValueError(f"Ellipse.axes must be sorted largest first, got {self.axes}")
         gram = self.rotation.T @ self.rotation
         if not np.allclose(gram, np.eye(d), atol=_ORTHONORMAL_TOLERANCE):
             raise ValueError("Ellipse.rotation must have orthonormal columns")
+        if np.linalg.det(self.rotation) < 0:
+            raise ValueError("Ellipse.rotation must be a proper rotation (determinant +1)")
         if self.falloff not in ("linear", "step"):
             raise ValueError(f"Ellipse.falloff must be 'linear' or 'step', got {self.falloff!r}")
-        if not (math.isfinite(self.magnitude) and 0.0 <= self.magnitude <= 1.0):
-            raise ValueError(f"Ellipse.magnitude must be in [0, 1], got {self.magnitude!r}")
+        if not (is_finite_real(self.magnitude) and 0.0 <= self.magnitude <= 1.0):
+            raise ValueError(
+                f"Ellipse.magnitude must be a number in [0, 1], got {self.magnitude!r}"
+            )
+        object.__setattr__(self, "magnitude", float(self.magnitude))
 
     @classmethod
     def _trusted(
@@ -207,7 +214,7 @@ class Ellipse:
             mean=data["mean"],
             latest=data["latest"],
             falloff=data.get("falloff", "linear"),
-            magnitude=float(data.get("magnitude", 1.0)),
+            magnitude=data.get("magnitude", 1.0),
         )
 
     def __eq__(self, other: object) -> bool:
@@ -235,6 +242,14 @@ def as_points(points: ArrayLike, dims: int) -> FloatArray:
     return np.ascontiguousarray(array)
 
 
+def zero_force(points: ArrayLike, dims: int) -> FloatArray:
+    """The force where there is no ellipse: zeros, after the same checks as ``Ellipse.value``."""
+    array = as_points(points, dims)
+    if not np.all(np.isfinite(array)):
+        raise ValueError("points must be finite (got NaN or infinity)")
+    return np.zeros(array.shape[0])
+
+
 def _grid_origin(origin: ArrayLike) -> tuple[float, float]:
     array = np.asarray(origin, dtype=np.float64)
     if array.shape != (2,) or not np.all(np.isfinite(array)):
@@ -254,8 +269,11 @@ def _grid_shape(shape: tuple[int, int]) -> tuple[int, int]:
 
 def _cell_span(lo: float, hi: float, resolution: float, n: int) -> tuple[int, int]:
     """Cells whose centres ``(k + 0.5)·resolution`` may lie in [lo, hi], clipped to [0, n)."""
-    first = max(0, math.floor(lo / resolution - 0.5))
-    last = min(n, math.ceil(hi / resolution - 0.5) + 1)
+    with np.errstate(over="ignore"):
+        lo_cell = float(np.clip(np.float64(lo) / resolution - 0.5, -1.0, n + 1.0))
+        hi_cell = float(np.clip(np.float64(hi) / resolution - 0.5, -1.0, n + 1.0))
+    first = max(0, math.floor(lo_cell))
+    last = min(n, math.ceil(hi_cell) + 1)
     return first, max(first, last)
 
 

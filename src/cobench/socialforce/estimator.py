@@ -7,7 +7,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobench.socialforce.ellipse import Ellipse, as_points, fit_ellipse
+from cobench.socialforce.ellipse import Ellipse, fit_ellipse, zero_force
 from cobench.socialforce.params import SocialForceParams
 
 FloatArray = NDArray[np.float64]
@@ -119,7 +119,7 @@ class SocialForceEstimator:
         """Force at ``points`` ((N, d) or (d,)) → (N,); zeros when there is no ellipse."""
         ellipse = self.ellipse(now)
         if ellipse is None:
-            return np.zeros(as_points(points, self.dims).shape[0])
+            return zero_force(points, self.dims)
         return ellipse.value(points)
 
     def _check_time(self, t: float) -> float:

@@ -8,7 +8,7 @@ from typing import Literal, get_args
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobench.socialforce.ellipse import Ellipse, as_points
+from cobench.socialforce.ellipse import Ellipse, as_points, zero_force
 from cobench.socialforce.estimator import SocialForceEstimator
 from cobench.socialforce.params import SocialForceParams
 
@@ -20,7 +20,12 @@ or their sum clipped to [0, 1] (``"sum"``), so a combined force is always in [0,
 
 
 class SocialForceField:
-    """One estimator per agent; the planner asks for the force of agents other than itself."""
+    """One estimator per agent; the planner asks for the force of agents other than itself.
+
+    With ``now=None`` each agent's window ends at its own newest sample, so an agent that
+    stopped sending keeps its last ellipse; a real-time caller passes the current time as
+    ``now``, and an agent silent for longer than the window then exerts no force.
+    """
 
     def __init__(self, params: SocialForceParams = SocialForceParams(), dims: int = 2) -> None:
         SocialForceEstimator(params, dims)  # validates dims before anything is stored
@@ -90,7 +95,10 @@ class SocialForceField:
         if combine not in get_args(Combine):
             raise ValueError(f"combine must be one of {get_args(Combine)}, got {combine!r}")
         array = as_points(points, self.dims)
-        return combine_values(self.values(array, now, exclude), array.shape[0], combine)
+        parts = self.values(array, now, exclude)
+        if not parts:
+            return zero_force(array, self.dims)
+        return combine_values(parts, array.shape[0], combine)
 
 
 def combine_values(parts: Mapping[str, FloatArray], n: int, combine: Combine = "max") -> FloatArray:

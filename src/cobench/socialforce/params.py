@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import Literal, get_args
 
+import numpy as np
+
 AxisScaling = Literal["sigma", "eigenvalue"]
 """How eigenvalues become semi-axis lengths: ``k·sqrt(λ)`` (sigma) or ``λ`` (the paper's words)."""
 
@@ -16,8 +18,15 @@ Modulation = Literal["none", "speed"]
 """Optional scaling of the force by the sharpness of the motion (off by default)."""
 
 
+def is_finite_real(value: object) -> bool:
+    """A finite int or float (numpy scalars included), but not a bool."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return False
+    return math.isfinite(value)
+
+
 def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+    if not (is_finite_real(value) and value > 0):
         raise ValueError(f"SocialForceParams.{name} must be a finite number > 0, got {value!r}")
 
 
@@ -63,19 +72,17 @@ class SocialForceParams:
         _choice("axes", self.axes, get_args(AxisScaling))
         _choice("falloff", self.falloff, get_args(Falloff))
         _choice("modulation", self.modulation, get_args(Modulation))
-        if not (isinstance(self.min_axis, int | float) and math.isfinite(self.min_axis)):
+        if not is_finite_real(self.min_axis):
             raise ValueError(f"SocialForceParams.min_axis must be finite, got {self.min_axis!r}")
         if self.min_axis < 0:
             raise ValueError(f"SocialForceParams.min_axis must be >= 0, got {self.min_axis!r}")
-        if not (isinstance(self.lead, int | float) and math.isfinite(self.lead) and self.lead >= 0):
+        if not (is_finite_real(self.lead) and self.lead >= 0):
             raise ValueError(
                 f"SocialForceParams.lead must be a finite number >= 0, got {self.lead!r}"
             )
-        if isinstance(self.min_samples, bool) or not isinstance(self.min_samples, int):
-            raise ValueError(
-                f"SocialForceParams.min_samples must be an int >= 1, got {self.min_samples!r}"
-            )
-        if self.min_samples < 1:
+        min_samples: object = self.min_samples
+        integral = isinstance(min_samples, int | np.integer) and not isinstance(min_samples, bool)
+        if not integral or int(min_samples) < 1:  # type: ignore[call-overload]
             raise ValueError(
                 f"SocialForceParams.min_samples must be an int >= 1, got {self.min_samples!r}"
             )
