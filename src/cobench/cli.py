@@ -50,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--plain", action="store_true", help="no colour or animation (one frame per second)"
     )
     demo.set_defaults(handler=_demo)
+
+    from cobench.runtime.tasktree.commands import add_commands
+
+    add_commands(commands)
     return parser
 
 

@@ -1,0 +1,127 @@
+"""The ``cobench taskmanager`` and ``cobench tasks ...`` commands."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``taskmanager`` and ``tasks`` on the ``cobench`` parser."""
+    manager = commands.add_parser(
+        "taskmanager",
+        help="run the task tree manager as its own process",
+        description="Serves /task_tree/adjust and /task_tree/get, publishes /task_tree/state "
+        "and /task_tree/events, and persists every accepted change to SQLite before answering.",
+    )
+    manager.add_argument("--task", default="construction", help="shipped task name or a path")
+    manager.add_argument("--db", type=Path, help="SQLite file (default: per-user data dir)")
+    manager.add_argument("--bus", choices=["zenoh"], default="zenoh", help="transport")
+    manager.add_argument(
+        "--listen",
+        action="append",
+        help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
+    )
+    manager.add_argument("--connect", action="append", default=[], help="peer to connect to")
+    manager.add_argument("--token", help="shared secret; required to listen beyond loopback")
+    manager.set_defaults(handler=run_manager)
+
+    tasks = commands.add_parser(
+        "tasks",
+        help="show or change the task tree of a running manager",
+        description="Talks to a task tree manager over Zenoh.",
+    )
+    tasks.add_argument("op", choices=["show", "claim", "release", "start", "complete", "fail"])
+    tasks.add_argument("node", nargs="?", help="node id (all ops but show)")
+    tasks.add_argument("--agent", help="the agent acting (all ops but show)")
+    tasks.add_argument("--connect", default=DEFAULT_ENDPOINT, help="the manager's endpoint")
+    tasks.add_argument("--token", help="the manager's token, if it has one")
+    tasks.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
+    tasks.add_argument("--json", action="store_true", help="print JSON")
+    tasks.set_defaults(handler=run_tasks)
+
+
+def run_manager(args: argparse.Namespace) -> int:
+    """Run the manager until SIGINT or SIGTERM."""
+    from cobench.runtime.endpoints import EndpointError
+    from cobench.runtime.paths import default_task_db
+    from cobench.runtime.tasktree.manager import TaskTreeManager
+    from cobench.runtime.tasktree.store import StoreError, TaskStore
+    from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
+    from cobench.tasks import TaskDefinitionError, load_task_definition
+
+    listen = tuple(args.listen or [DEFAULT_ENDPOINT])
+    try:
+        options = ZenohOptions(listen=listen, connect=tuple(args.connect), token=args.token)
+        definition = load_task_definition(args.task)
+    except (EndpointError, TaskDefinitionError, FileNotFoundError) as error:
+        print(f"cobench taskmanager: {error}", file=sys.stderr)
+        return 2
+    db = args.db or default_task_db(definition.name)
+    try:
+        store = TaskStore(db)
+        manager_bus = ZenohBus(options)
+    except (ConnectionError, OSError) as error:
+        print(f"cobench taskmanager: {error}", file=sys.stderr)
+        return 2
+    try:
+        manager = TaskTreeManager(definition, store, manager_bus)
+    except StoreError as error:
+        print(f"cobench taskmanager: {error}", file=sys.stderr)
+        manager_bus.close()
+        return 2
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    with manager:
+        print(
+            f"task tree manager: task {definition.name!r} at version {manager.version}, "
+            f"listening on {', '.join(listen)}, db {db}",
+            flush=True,
+        )
+        stop.wait()
+    manager_bus.close()
+    store.close()
+    return 0
+
+
+def run_tasks(args: argparse.Namespace) -> int:
+    """One request to a running manager; exit 1 if it is refused, 2 if it cannot be made."""
+    from cobench.runtime.bus import ServiceUnavailableError
+    from cobench.runtime.endpoints import EndpointError
+    from cobench.runtime.tasktree.client import TaskTreeClient
+    from cobench.tasks import TaskTreeError
+    from cobench.viz.tasktree_text import render_snapshot
+
+    if args.op != "show" and (not args.node or not args.agent):
+        print(f"cobench tasks {args.op}: give a NODE and --agent AGENT", file=sys.stderr)
+        return 2
+    try:
+        client = TaskTreeClient.connect(args.connect, token=args.token, timeout=args.timeout)
+    except (ConnectionError, EndpointError) as error:
+        print(f"cobench tasks: {error}", file=sys.stderr)
+        return 2
+    with client:
+        try:
+            if args.op == "show":
+                snapshot = client.snapshot()
+                print(json.dumps(snapshot, indent=2) if args.json else render_snapshot(snapshot))
+                return 0
+            version = client.apply(args.op, args.node, args.agent)
+        except TaskTreeError as error:
+            print(f"refused: {error}", file=sys.stderr)
+            return 1
+        except ServiceUnavailableError as error:
+            print(f"cobench tasks: {error}", file=sys.stderr)
+            return 2
+    if args.json:
+        print(json.dumps({"ok": True, "version": version}))
+    else:
+        print(f"ok: {args.op} {args.node} by {args.agent}, version {version}")
+    return 0

@@ -1,0 +1,226 @@
+"""The task tree manager node: the one owner of the tree, serialising every request.
+
+Requests arrive on ``/task_tree/adjust`` from any number of agents, are queued, and a single
+worker applies them in arrival order. Accepted changes are written to SQLite in one
+transaction per batch (group commit) and only then answered, so nothing acknowledged is ever
+lost. After each batch the manager publishes every change on ``/task_tree/events`` (with its
+version) and the new snapshot on ``/task_tree/state``. ``/task_tree/get`` returns the last
+persisted snapshot.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+from cobench.runtime.bus import Bus, Reply, Subscription
+from cobench.runtime.codec import MessageError, decode, encode
+from cobench.runtime.tasktree.messages import (
+    MAX_REQUEST_BYTES,
+    AdjustReply,
+    AdjustRequest,
+    GetReply,
+    GetRequest,
+)
+from cobench.runtime.tasktree.store import TaskStore
+from cobench.tasks import Change, TaskDefinition, TaskTreeError
+
+log = logging.getLogger(__name__)
+
+ADJUST = "/task_tree/adjust"
+GET = "/task_tree/get"
+STATE = "/task_tree/state"
+EVENTS = "/task_tree/events"
+
+
+@dataclass(frozen=True, slots=True)
+class _Pending:
+    request: AdjustRequest
+    reply: Reply
+
+
+_STOP = object()
+
+
+class TaskTreeManager:
+    """Serves one task tree on a bus, persisting to a ``TaskStore``.
+
+    Args:
+        definition: the task.
+        store: its database; an existing one restores the tree as last acknowledged.
+        bus: where to serve and publish.
+        max_batch: most requests applied and committed together.
+    """
+
+    def __init__(
+        self, definition: TaskDefinition, store: TaskStore, bus: Bus, *, max_batch: int = 256
+    ) -> None:
+        self.definition = definition
+        self.store = store
+        self.bus = bus
+        self.max_batch = max_batch
+        self._tree = store.open_tree(definition)
+        self._snapshot_lock = threading.Lock()
+        self._snapshot = self._tree.snapshot()
+        self._queue: queue.SimpleQueue[_Pending | object] = queue.SimpleQueue()
+        self._services: list[Subscription] = []
+        self._worker: threading.Thread | None = None
+
+    @property
+    def version(self) -> int:
+        """Version of the last persisted change."""
+        with self._snapshot_lock:
+            return int(self._snapshot["version"])
+
+    def snapshot(self) -> dict[str, Any]:
+        """The last persisted snapshot."""
+        with self._snapshot_lock:
+            return self._snapshot
+
+    def start(self) -> TaskTreeManager:
+        """Serve the services and publish the current state."""
+        if self._worker is not None:
+            raise RuntimeError("the manager is already running")
+        self._worker = threading.Thread(target=self._work, name="task-tree-manager", daemon=True)
+        self._worker.start()
+        self._services = [
+            self.bus.serve(ADJUST, self._on_adjust),
+            self.bus.serve(GET, self._on_get),
+        ]
+        self.bus.publish(STATE, encode(self.snapshot()))
+        log.info("serving task %r at version %d", self.definition.name, self.version)
+        return self
+
+    def stop(self) -> None:
+        """Stop serving; requests already queued are still answered."""
+        for service in self._services:
+            service.close()
+        self._services = []
+        if self._worker is not None:
+            self._queue.put(_STOP)
+            self._worker.join()
+            self._worker = None
+
+    def __enter__(self) -> TaskTreeManager:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- requests -------------------------------------------------------------------------
+
+    def _on_adjust(self, payload: bytes, reply: Reply) -> None:
+        try:
+            request = decode(payload, AdjustRequest, max_bytes=MAX_REQUEST_BYTES)
+        except MessageError as error:
+            reply(encode(self._invalid(str(error))))
+            return
+        self._queue.put(_Pending(request, reply))
+
+    def _on_get(self, payload: bytes, reply: Reply) -> None:
+        try:
+            decode(payload or b"{}", GetRequest, max_bytes=MAX_REQUEST_BYTES)
+        except MessageError as error:
+            reply(encode(GetReply(ok=False, version=self.version, snapshot={}, error=str(error))))
+            return
+        snapshot = self.snapshot()
+        reply(encode(GetReply(ok=True, version=int(snapshot["version"]), snapshot=snapshot)))
+
+    def _invalid(self, error: str) -> AdjustReply:
+        return AdjustReply(
+            ok=False,
+            error=f"invalid request: {error}; expected {{'op': one of claim, release, start, "
+            "complete, fail, 'node': node id, 'agent': agent id}",
+            version=self.version,
+            code="invalid_request",
+            reason=error,
+        )
+
+    def _work(self) -> None:
+        while True:
+            first = self._queue.get()
+            if first is _STOP:
+                return
+            batch = [first]
+            while len(batch) < self.max_batch:
+                try:
+                    batch.append(self._queue.get_nowait())
+                except queue.Empty:
+                    break
+            stop = _STOP in batch
+            pending = [item for item in batch if isinstance(item, _Pending)]
+            try:
+                self._process(pending)
+            except Exception:
+                log.exception("task tree manager failed on a batch of %d", len(pending))
+            if stop:
+                return
+
+    def _process(self, batch: list[_Pending]) -> None:
+        answers: list[AdjustReply] = []
+        accepted: list[tuple[Change, str | None]] = []
+        seen: dict[str, int] = {}
+        for item in batch:
+            request = item.request
+            earlier = self._earlier_version(request.request_id, seen)
+            if earlier is not None:
+                answers.append(AdjustReply(ok=True, version=earlier))
+                continue
+            try:
+                change = self._tree.apply(request.op, request.node, request.agent)
+            except TaskTreeError as error:
+                answers.append(
+                    AdjustReply(
+                        ok=False,
+                        error=str(error),
+                        version=self._tree.version,
+                        code=error.code,
+                        reason=error.reason,
+                    )
+                )
+                continue
+            accepted.append((change, request.request_id))
+            if request.request_id is not None:
+                seen[request.request_id] = change.version
+            answers.append(AdjustReply(ok=True, version=change.version))
+        try:
+            self.store.append(accepted)
+        except Exception as error:
+            log.exception("could not persist %d change(s); rolling back", len(accepted))
+            self._tree = self.store.open_tree(self.definition)
+            answers = [
+                a
+                if not a.ok
+                else AdjustReply(
+                    ok=False,
+                    error=f"not persisted, nothing changed: {error}",
+                    version=self._tree.version,
+                    code="not_persisted",
+                    reason=str(error),
+                )
+                for a in answers
+            ]
+            accepted = []
+        if accepted:
+            snapshot = self._tree.snapshot()
+            with self._snapshot_lock:
+                self._snapshot = snapshot
+        for item, answer in zip(batch, answers, strict=True):
+            try:
+                item.reply(encode(answer))
+            except Exception:
+                log.exception("could not answer a request (the caller may be gone)")
+        for change, _ in accepted:
+            self.bus.publish(EVENTS, encode(change.to_dict()))
+        if accepted:
+            self.bus.publish(STATE, encode(snapshot))
+
+    def _earlier_version(self, request_id: str | None, seen: dict[str, int]) -> int | None:
+        if request_id is None:
+            return None
+        if request_id in seen:
+            return seen[request_id]
+        return self.store.version_of(request_id)

@@ -1,0 +1,53 @@
+"""Messages of the task tree services and topics (the shape of the authors' AdjustTaskTree).
+
+``/task_tree/adjust``: request ``{"op", "node", "agent"}`` (plus an optional ``request_id``
+that makes a retried request idempotent), reply ``{"ok", "error", "version"}`` (plus ``code``,
+the kind of refusal, and ``reason``). ``/task_tree/get``: request ``{}``, reply with the
+snapshot. ``/task_tree/state`` carries snapshots and ``/task_tree/events`` each change.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import msgspec
+
+MAX_REQUEST_BYTES = 16 * 1024
+"""A request larger than this is refused before it is parsed."""
+
+Identifier = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
+RequestId = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
+
+OPS = ("claim", "release", "start", "complete", "fail")
+
+
+class AdjustRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """Ask the manager to change the tree on behalf of ``agent``."""
+
+    op: Literal["claim", "release", "start", "complete", "fail"]
+    node: Identifier
+    agent: Identifier
+    request_id: RequestId | None = None
+
+
+class AdjustReply(msgspec.Struct, frozen=True, omit_defaults=False):
+    """The manager's answer: ``ok`` with the new version, or the refusal and why."""
+
+    ok: bool
+    error: str = ""
+    version: int = 0
+    code: str = ""
+    reason: str = ""
+
+
+class GetRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
+    """Ask for the current, persisted snapshot."""
+
+
+class GetReply(msgspec.Struct, frozen=True):
+    """The snapshot (``TaskTree.snapshot()``) with its version."""
+
+    ok: bool
+    version: int
+    snapshot: dict[str, Any]
+    error: str = ""
