@@ -423,3 +423,12 @@ def test_load_task_gives_independent_trees() -> None:
     one, two = load_task("construction"), load_task("construction")
     one.claim("build", "a")
     assert two.version == 0
+
+
+@pytest.mark.parametrize("agent", ["robot\nbuild [parallel] done", "\x1b[2Jrobot", "a" * 129, "  "])
+def test_agent_ids_that_could_forge_views_or_logs_are_refused(agent: str) -> None:
+    tree = load_task("construction")
+    with pytest.raises(InvalidRequestError, match="agent"):
+        tree.claim("join_bases", agent)
+    assert tree.version == 0
+    assert tree.owner("join_bases") is None

@@ -171,7 +171,8 @@ class InProcessBus:
             handler(bytes(request), answer)
         except Exception as error:
             log.exception("server of %s raised", service)
-            raise ServiceError(f"server of {service} failed: {error}") from error
+            if answer.wait(0.0) is None:  # an answer already sent stands, as over Zenoh
+                raise ServiceError(f"server of {service} failed: {error}") from error
         payload = answer.wait(timeout)
         if payload is None:
             raise ServiceUnavailableError(f"service {service} did not answer within {timeout} s")

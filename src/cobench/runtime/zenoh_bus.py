@@ -34,6 +34,9 @@ from cobench.runtime.names import zenoh_key
 
 log = logging.getLogger(__name__)
 
+_SERVER_ERROR = b"cobench-server-error:"
+"""Marks an error reply sent by a cobench server, as opposed to one made by Zenoh itself."""
+
 TOKEN_USER = "cobench"
 """The user name under which the token is presented (the token is the password)."""
 
@@ -183,7 +186,7 @@ class ZenohBus:
             except Exception as error:
                 log.exception("server of %s raised", service)
                 if replied.acquire(blocking=False):
-                    query.reply_err(f"server of {service} failed: {error}".encode())
+                    query.reply_err(_SERVER_ERROR + f"server of {service} failed: {error}".encode())
                     query.drop()
 
         with self._lock:
@@ -198,7 +201,10 @@ class ZenohBus:
         for reply in replies:
             if reply.ok is not None:
                 return bytes(reply.ok.payload.to_bytes())
-            raise ServiceError(reply.err.payload.to_bytes().decode(errors="replace"))
+            error = bytes(reply.err.payload.to_bytes())
+            if not error.startswith(_SERVER_ERROR):  # Zenoh's own (a timeout), not a server's
+                break
+            raise ServiceError(error[len(_SERVER_ERROR) :].decode(errors="replace"))
         raise ServiceUnavailableError(
             f"no answer from service {service} within {timeout} s (is its node running and "
             "connected to this one?)"

@@ -13,7 +13,7 @@ Checks run in this order, so the reason given for a refusal is predictable: the 
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, TypeGuard
 
 from cobench.tasks.definition import TaskDefinition
 from cobench.tasks.errors import (
@@ -31,6 +31,21 @@ from cobench.tasks.snapshot import TreeState, read_snapshot, render_snapshot
 
 _Update = dict[str, tuple[Status, str | None]]
 _OPS = tuple(op.value for op in Op)
+
+
+MAX_AGENT_ID = 128
+"""Longest agent id accepted (the same limit the task tree manager's messages enforce)."""
+
+
+def is_agent_id(agent: object) -> TypeGuard[str]:
+    """A usable agent id: 1 to 128 characters, not all blank, no control characters (which
+    could forge lines or escape sequences in logs and terminal views)."""
+    return (
+        isinstance(agent, str)
+        and bool(agent.strip())
+        and len(agent) <= MAX_AGENT_ID
+        and agent.isprintable()
+    )
 
 
 class TaskTree:
@@ -333,9 +348,10 @@ class TaskTree:
         return node
 
     def _check_request(self, op: Op, node: object, agent: object) -> str:
-        if not isinstance(agent, str) or not agent.strip():
+        if not is_agent_id(agent):
             raise InvalidRequestError(
-                f"agent must be a non-empty string (the agent's id), got {agent!r}",
+                f"agent must be a non-empty string of at most {MAX_AGENT_ID} printable "
+                f"characters (the agent's id), got {agent!r}",
                 op=op.value,
                 node=node,
                 agent=agent,

@@ -12,9 +12,15 @@ def render_snapshot(snapshot: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _printable(text: object) -> str:
+    """``text`` with control characters escaped, so no id can forge lines or move the cursor."""
+    value = str(text)
+    return value if value.isprintable() else value.encode("unicode_escape").decode("ascii")
+
+
 def _render(node: dict[str, Any], lead: str, child_lead: str, lines: list[str]) -> None:
     kind = f"skill {node['skill']}" if node.get("skill") else node["kind"]
-    owner = f" by {node['owner']}" if node.get("owner") else ""
+    owner = f" by {_printable(node['owner'])}" if node.get("owner") else ""
     needs = node.get("preconditions") or []
     requires = f"  (after {', '.join(needs)})" if needs else ""
     lines.append(f"{lead}{node['id']} [{kind}] {node['status']}{owner}{requires}")

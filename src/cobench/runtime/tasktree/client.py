@@ -26,6 +26,13 @@ from cobench.tasks import (
     UnknownNodeError,
 )
 
+
+class NotPersistedError(TaskTreeError):
+    """The manager could not write the change to disk, so it did not make it; retry later."""
+
+    code = "not_persisted"
+
+
 _ERRORS: dict[str, type[TaskTreeError]] = {
     cls.code: cls
     for cls in (
@@ -35,6 +42,7 @@ _ERRORS: dict[str, type[TaskTreeError]] = {
         AlreadyClaimedError,
         PreconditionError,
         InvalidTransitionError,
+        NotPersistedError,
     )
 }
 

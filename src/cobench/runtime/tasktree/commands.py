@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 import threading
@@ -29,7 +30,12 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
     )
     manager.add_argument("--connect", action="append", default=[], help="peer to connect to")
-    manager.add_argument("--token", help="shared secret; required to listen beyond loopback")
+    manager.add_argument(
+        "--token",
+        default=os.environ.get("COBENCH_TOKEN"),
+        help="shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
+        "which keeps it out of the process list)",
+    )
     manager.set_defaults(handler=run_manager)
 
     tasks = commands.add_parser(
@@ -41,7 +47,11 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     tasks.add_argument("node", nargs="?", help="node id (all ops but show)")
     tasks.add_argument("--agent", help="the agent acting (all ops but show)")
     tasks.add_argument("--connect", default=DEFAULT_ENDPOINT, help="the manager's endpoint")
-    tasks.add_argument("--token", help="the manager's token, if it has one")
+    tasks.add_argument(
+        "--token",
+        default=os.environ.get("COBENCH_TOKEN"),
+        help="the manager's token, if it has one (default: $COBENCH_TOKEN)",
+    )
     tasks.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
     tasks.add_argument("--json", action="store_true", help="print JSON")
     tasks.set_defaults(handler=run_tasks)

@@ -162,12 +162,12 @@ class TaskTreeManager:
     def _process(self, batch: list[_Pending]) -> None:
         answers: list[AdjustReply] = []
         accepted: list[tuple[Change, str | None]] = []
-        seen: dict[str, int] = {}
+        seen: dict[str, tuple[int, str, str, str]] = {}
         for item in batch:
             request = item.request
-            earlier = self._earlier_version(request.request_id, seen)
+            earlier = self._earlier(request.request_id, seen)
             if earlier is not None:
-                answers.append(AdjustReply(ok=True, version=earlier))
+                answers.append(self._retry_answer(request, earlier))
                 continue
             try:
                 change = self._tree.apply(request.op, request.node, request.agent)
@@ -184,25 +184,23 @@ class TaskTreeManager:
                 continue
             accepted.append((change, request.request_id))
             if request.request_id is not None:
-                seen[request.request_id] = change.version
+                seen[request.request_id] = (change.version, request.op, request.node, request.agent)
             answers.append(AdjustReply(ok=True, version=change.version))
         try:
             self.store.append(accepted)
         except Exception as error:
             log.exception("could not persist %d change(s); rolling back", len(accepted))
             self._tree = self.store.open_tree(self.definition)
-            answers = [
-                a
-                if not a.ok
-                else AdjustReply(
-                    ok=False,
-                    error=f"not persisted, nothing changed: {error}",
-                    version=self._tree.version,
-                    code="not_persisted",
-                    reason=str(error),
-                )
-                for a in answers
-            ]
+            # Refusals in this batch may have been judged against the changes just lost, so
+            # nothing of the batch stands: every request is answered as not done.
+            failed = AdjustReply(
+                ok=False,
+                error=f"not persisted, nothing changed (retry): {error}",
+                version=self._tree.version,
+                code="not_persisted",
+                reason=str(error),
+            )
+            answers = [failed] * len(batch)
             accepted = []
         if accepted:
             snapshot = self._tree.snapshot()
@@ -218,9 +216,31 @@ class TaskTreeManager:
         if accepted:
             self.bus.publish(STATE, encode(snapshot))
 
-    def _earlier_version(self, request_id: str | None, seen: dict[str, int]) -> int | None:
+    def _earlier(
+        self, request_id: str | None, seen: dict[str, tuple[int, str, str, str]]
+    ) -> tuple[int, str, str, str] | None:
+        """The accepted request that had this id: in this batch, or already on disk."""
         if request_id is None:
             return None
         if request_id in seen:
             return seen[request_id]
-        return self.store.version_of(request_id)
+        return self.store.request(request_id)
+
+    def _retry_answer(
+        self, request: AdjustRequest, earlier: tuple[int, str, str, str]
+    ) -> AdjustReply:
+        """A retry gets the original answer; a different request reusing the id is refused."""
+        version, op, node, agent = earlier
+        if (op, node, agent) == (request.op, request.node, request.agent):
+            return AdjustReply(ok=True, version=version)
+        reason = (
+            f"request_id {request.request_id!r} was already used by {op} {node!r} by {agent!r} "
+            f"(version {version}); use a fresh id for every new request"
+        )
+        return AdjustReply(
+            ok=False,
+            error=f"invalid request: {reason}",
+            version=self._tree.version,
+            code="invalid_request",
+            reason=reason,
+        )

@@ -15,7 +15,7 @@ import msgspec
 MAX_REQUEST_BYTES = 16 * 1024
 """A request larger than this is refused before it is parsed."""
 
-Identifier = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
+AgentId = Annotated[str, msgspec.Meta(min_length=1, max_length=128, pattern=r"^[^\x00-\x1f\x7f]+$")]
 RequestId = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
 
 OPS = ("claim", "release", "start", "complete", "fail")
@@ -25,8 +25,8 @@ class AdjustRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     """Ask the manager to change the tree on behalf of ``agent``."""
 
     op: Literal["claim", "release", "start", "complete", "fail"]
-    node: Identifier
-    agent: Identifier
+    node: str  # any string: an unknown one is refused by the tree as unknown_node
+    agent: AgentId
     request_id: RequestId | None = None
 
 

@@ -9,11 +9,13 @@ returns. Many requests can share one commit (group commit), which keeps throughp
 
 from __future__ import annotations
 
+import fcntl
 import json
 import sqlite3
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import IO
 
 from cobench.tasks import Change, TaskDefinition, TaskTree, TaskTreeError
 
@@ -32,6 +34,7 @@ class TaskStore:
             raise ValueError(f"synchronous must be FULL, NORMAL or EXTRA, got {synchronous!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = _exclusive_lock(self.path)
         self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute(f"PRAGMA synchronous={synchronous}")
@@ -110,12 +113,12 @@ class TaskStore:
             raise
         self._db.execute("COMMIT")
 
-    def version_of(self, request_id: str) -> int | None:
-        """The version an accepted request produced, or None if never accepted."""
+    def request(self, request_id: str) -> tuple[int, str, str, str] | None:
+        """``(version, op, node, agent)`` of the accepted request with this id, if any."""
         row = self._db.execute(
-            "SELECT version FROM changes WHERE request_id = ?", (request_id,)
+            "SELECT version, op, node, agent FROM changes WHERE request_id = ?", (request_id,)
         ).fetchone()
-        return None if row is None else int(row[0])
+        return None if row is None else (int(row[0]), str(row[1]), str(row[2]), str(row[3]))
 
     def history(self) -> list[tuple[int, str, str, str]]:
         """Every accepted change ``(version, op, node, agent)``, oldest first."""
@@ -127,4 +130,19 @@ class TaskStore:
         return None if row is None else str(row[0])
 
     def close(self) -> None:
+        """Close the database and let another manager open it."""
         self._db.close()
+        self._lock.close()
+
+
+def _exclusive_lock(path: Path) -> IO[bytes]:
+    """Hold ``PATH.lock`` for as long as the store is open: one manager per database."""
+    handle = open(path.with_name(path.name + ".lock"), "ab")  # noqa: SIM115 - held open
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise StoreError(
+            f"another task tree manager is using {path}; stop it, or give this one another --db"
+        ) from None
+    return handle
