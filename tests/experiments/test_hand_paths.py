@@ -7,13 +7,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from cobench.experiments.hand_paths import (
-    LANDMARKS,
-    HandPath,
-    Waypoint,
-    construction_gestures,
-    minimum_jerk,
-)
+from cobench.experiments.hand_paths import LANDMARKS, HandPath, Waypoint, construction_gestures
+from cobench.motion import minimum_jerk
 
 
 def test_minimum_jerk_is_a_smooth_monotone_ramp() -> None:

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from cobench.motion import minimum_jerk
+
 FloatArray = NDArray[np.float64]
 
 
@@ -32,12 +34,6 @@ class Waypoint:
             raise ValueError(f"Waypoint.move must be > 0 seconds, got {self.move!r}")
         if not (math.isfinite(self.hold) and self.hold >= 0):
             raise ValueError(f"Waypoint.hold must be >= 0 seconds, got {self.hold!r}")
-
-
-def minimum_jerk(s: float) -> float:
-    """Normalised minimum-jerk profile on [0, 1]: the bell-shaped speed of a human reach."""
-    s = min(1.0, max(0.0, s))
-    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,156 @@
+"""A youBot arm of the simulated workbench behind the ``ArmController`` interface.
+
+Commands are validated exactly as on the real arm (``cobench.robot.controller``) and played as
+a joint-space trajectory: a straight line in joint space from where the arm is commanded to be
+to the target (the paper's linear interpolation between keyframes), timed by a minimum-jerk
+profile so it starts and stops without a jolt, over the commanded duration, stretched so that
+no joint's peak speed exceeds ``SPEED_MARGIN`` of its limit. The model's position actuators
+track it at every physics step, with velocity feed-forward.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobench.robot.controller import validate_gripper_command, validate_joint_command
+from cobench.robot.youbot import YOUBOT_ARM, ArmSpec
+from cobench.sim import layout
+
+if TYPE_CHECKING:
+    from cobench.sim.workbench import Workbench
+
+FloatArray = NDArray[np.float64]
+
+PEAK_SPEED_RATIO = 1.875
+"""Peak over mean speed of a minimum-jerk profile (15/8)."""
+
+SPEED_MARGIN = 0.85
+"""Fraction of each joint's velocity limit the trajectory may use (tracking overshoots)."""
+
+SETTLED_SPEED = 0.02
+"""rad/s: below this on every joint, after its trajectory ended, the arm counts as still."""
+
+
+class SimArmController:
+    """``ArmController`` of one simulated arm. Created by ``Workbench.arm(name)``."""
+
+    def __init__(self, bench: Workbench, name: str, arm: ArmSpec = YOUBOT_ARM) -> None:
+        mujoco = bench.mujoco
+        self.bench = bench
+        self.name = name
+        self.arm = arm
+        model = bench.model
+
+        def joint_address(joint: str) -> tuple[int, int]:
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, joint)
+            if jid < 0:
+                raise KeyError(f"the model has no joint {joint!r}")
+            return int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
+
+        def actuator(name: str) -> int:
+            aid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+            if aid < 0:
+                raise KeyError(f"the model has no actuator {name!r}")
+            return int(aid)
+
+        joints = [f"{name}_joint_{k}" for k in range(1, 6)]
+        addresses = [joint_address(j) for j in joints]
+        self._qpos = np.array([a for a, _ in addresses])
+        self._qvel = np.array([d for _, d in addresses])
+        self._ctrl = np.array([actuator(j) for j in joints])
+        # Velocity feed-forward (cobench.robot.mjcf.tracking_ctrl): a position actuator pushes
+        # kp (ctrl - q) - kv qdot, so ctrl = q_ref + (kv / kp) qdot_ref cancels the lag.
+        self._lead = -model.actuator_biasprm[self._ctrl, 2] / model.actuator_gainprm[self._ctrl, 0]
+        self._ctrl_low, self._ctrl_high = model.actuator_ctrlrange[self._ctrl].T.copy()
+        fingers = [f"{name}_finger_l", f"{name}_finger_r"]
+        self._finger_qpos = np.array([joint_address(f)[0] for f in fingers])
+        self._finger_ctrl = np.array([actuator(f) for f in fingers])
+        self._tcp_site = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{name}_tcp"))
+        self.reset(np.asarray(layout.REST_POSE, dtype=np.float64))
+
+    # -- ArmController ------------------------------------------------------------------
+
+    def joint_positions(self) -> FloatArray:
+        """Measured joint angles (rad), zero at the mechanical stops."""
+        return np.array(self.bench.data.qpos[self._qpos])
+
+    def gripper(self) -> float:
+        """Measured opening of each finger (m), the mean of the two."""
+        left, right = self.bench.data.qpos[self._finger_qpos]
+        return float(left + right) / 2
+
+    def command_joints(self, q: Any, duration: float) -> None:
+        """Move to ``q`` in ``duration`` s (stretched if the velocity limits need longer)."""
+        target, duration = validate_joint_command(q, duration, self.arm)
+        start = self._setpoint(self.bench.time)
+        limits = np.asarray(self.arm.velocity) * SPEED_MARGIN
+        least = float(np.max(np.abs(target - start) * PEAK_SPEED_RATIO / limits))
+        self._trajectory = (self.bench.time, start, target, max(duration, least))
+
+    def command_gripper(self, width: float) -> None:
+        """Open each finger to ``width`` m (0 closes the gripper)."""
+        self._gripper_target = validate_gripper_command(width, self.arm)
+        self.bench.data.ctrl[self._finger_ctrl] = self._gripper_target
+
+    def stop(self) -> None:
+        """Hold the current position."""
+        q = self.joint_positions()
+        self._trajectory = (self.bench.time, q, q, 0.0)
+
+    def is_moving(self) -> bool:
+        """Whether a trajectory is playing or the arm has not yet settled."""
+        t0, _, _, duration = self._trajectory
+        if self.bench.time < t0 + duration:
+            return True
+        return bool(np.any(np.abs(self.bench.data.qvel[self._qvel]) > SETTLED_SPEED))
+
+    def end_effector_position(self) -> FloatArray:
+        """World position of the tool centre point between the fingers (m)."""
+        return np.array(self.bench.data.site_xpos[self._tcp_site])
+
+    # -- simulation ---------------------------------------------------------------------
+
+    @property
+    def target(self) -> FloatArray:
+        """The end of the current trajectory."""
+        return np.array(self._trajectory[2])
+
+    @property
+    def gripper_target(self) -> float:
+        """The commanded finger opening."""
+        return self._gripper_target
+
+    def reset(self, q: FloatArray, gripper: float | None = None) -> None:
+        """Put the arm at ``q`` at rest (used by ``Workbench.reset``)."""
+        data = self.bench.data
+        data.qpos[self._qpos] = q
+        data.qvel[self._qvel] = 0.0
+        data.ctrl[self._ctrl] = q
+        self._gripper_target = self.arm.finger_max if gripper is None else gripper
+        data.qpos[self._finger_qpos] = self._gripper_target
+        data.ctrl[self._finger_ctrl] = self._gripper_target
+        self._trajectory = (self.bench.time, q.copy(), q.copy(), 0.0)
+
+    def _reference(self, t: float) -> tuple[FloatArray, FloatArray]:
+        """Position and velocity of the trajectory at time ``t``."""
+        t0, start, target, duration = self._trajectory
+        if duration <= 0 or t >= t0 + duration:
+            return target, np.zeros_like(target)
+        tau = (t - t0) / duration
+        s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau)
+        ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / duration
+        delta = target - start
+        return start + s * delta, ds * delta
+
+    def _setpoint(self, t: float) -> FloatArray:
+        return self._reference(t)[0]
+
+    def apply_control(self, t: float) -> None:
+        """Write the trajectory's setpoint at time ``t`` to the actuators (every step)."""
+        position, velocity = self._reference(t)
+        self.bench.data.ctrl[self._ctrl] = np.clip(
+            position + self._lead * velocity, self._ctrl_low, self._ctrl_high
+        )

@@ -1,0 +1,106 @@
+"""Reaching in the workbench's world frame: IK for a world point, and waiting for motions.
+
+The arms' IK (``cobench.robot.ik``) works in each arm's base frame; these helpers move world
+targets into it, turn the gripper about its axis so the fingers close across a block, and
+play the motion on the simulator. Scripted tests, experiments and the skill executor use them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cobench.robot.ik import IKResult, solve_ik
+from cobench.robot.kinematics import tcp_pose
+from cobench.sim import layout
+from cobench.sim.workbench import Workbench
+
+FloatArray = NDArray[np.float64]
+
+DOWN = (0.0, 0.0, -1.0)
+"""Approach straight down onto the table."""
+
+
+def base_pose(arm: str) -> FloatArray:
+    """World pose (4x4) of an arm's ``link_0``."""
+    x, y, z = layout.arm_base(arm)
+    c, s = math.cos(layout.ARM_BASE_YAW), math.sin(layout.ARM_BASE_YAW)
+    pose = np.eye(4)
+    pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+def to_base(arm: str, point: ArrayLike) -> FloatArray:
+    """A world point (or direction with ``w=0`` semantics left to the caller) in the base frame."""
+    pose = base_pose(arm)
+    return np.asarray(pose[:3, :3].T @ (np.asarray(point, dtype=float) - pose[:3, 3]))
+
+
+def solve_world(
+    bench: Workbench,
+    arm: str,
+    point: ArrayLike,
+    approach: ArrayLike | None = DOWN,
+    fingers_across: ArrayLike | None = None,
+) -> IKResult:
+    """Joint angles putting ``arm``'s TCP at the world ``point``.
+
+    ``approach`` is the preferred gripper axis (world). ``fingers_across`` (world, horizontal)
+    is the direction the fingers should close along; joint 5, which spins the gripper about
+    its axis without moving the TCP, is turned to match (within its limits).
+    """
+    rotation = base_pose(arm)[:3, :3]
+    start = bench.arm(arm).joint_positions()
+    direction = None if approach is None else rotation.T @ np.asarray(approach, dtype=float)
+    result = solve_ik(to_base(arm, point), start, direction)
+    if fingers_across is None:
+        return result
+    return _turn_fingers(result, rotation.T @ np.asarray(fingers_across, dtype=float))
+
+
+def _turn_fingers(result: IKResult, across: FloatArray) -> IKResult:
+    q = result.q.copy()
+    pose = tcp_pose(q)
+    axis, fingers = pose[:3, 2], pose[:3, 1]
+    wanted = across - axis * (axis @ across)
+    if np.linalg.norm(wanted) < 1e-6:
+        return result
+    wanted /= np.linalg.norm(wanted)
+    angle = math.atan2(float(np.cross(fingers, wanted) @ axis), float(fingers @ wanted))
+    lower, upper = layout_limits_j5()
+    for candidate in (angle, angle - math.pi, angle + math.pi):  # fingers are symmetric
+        # joint 5 turns about -z of its frame, so a positive angle about the axis is -q5.
+        q5 = q[4] - candidate
+        if lower <= q5 <= upper:
+            q[4] = q5
+            return IKResult(
+                q, result.position_error, result.converged, result.iterations, result.approach_error
+            )
+    return result
+
+
+def layout_limits_j5() -> tuple[float, float]:
+    """Joint 5's range (rad)."""
+    from cobench.robot.youbot import YOUBOT_ARM
+
+    joint = YOUBOT_ARM.joints[4]
+    return joint.lower, joint.upper
+
+
+def move(bench: Workbench, arm: str, q: ArrayLike, duration: float, settle: float = 0.3) -> None:
+    """Command ``q`` and step the simulation until the arm arrives (plus ``settle`` s)."""
+    controller = bench.arm(arm)
+    controller.command_joints(q, duration)
+    deadline = bench.time + duration * 3 + 2.0
+    while controller.is_moving() and bench.time < deadline:
+        bench.step(0.01)
+    bench.step(settle)
+
+
+def grip(bench: Workbench, arm: str, width: float, seconds: float = 0.6) -> None:
+    """Command the fingers and give them ``seconds`` to get there."""
+    bench.arm(arm).command_gripper(width)
+    bench.step(seconds)

@@ -1,0 +1,266 @@
+"""The simulated collaborative workbench (paper §III-A): two youBot arms, three blocks, the
+human's hand and an overhead RGB-D camera, in MuJoCo.
+
+``Workbench(seed)`` is deterministic: the same seed and the same commands give bit-identical
+trajectories. Time advances only through ``step(dt)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cobench._mujoco import mujoco as _mujoco
+from cobench.sim import layout
+from cobench.sim.arm import SimArmController
+from cobench.sim.camera import RgbdCamera
+from cobench.sim.predicates import WorldState
+from cobench.sim.world import build_model, weld_name
+
+FloatArray = NDArray[np.float64]
+
+HAND_BOUNDS = (
+    (-layout.TABLE_SIZE[0] / 2 - 0.2, layout.TABLE_SIZE[0] / 2 + 0.2),
+    (-layout.TABLE_SIZE[1] / 2 - 0.3, layout.TABLE_SIZE[1] / 2 + 0.1),
+    (0.0, 1.0),
+)
+"""Where the hand may be put (m): over and around the table, not below its top."""
+
+GRASP_CONTACT_FINGERS = 2
+"""A gripper holds a block when this many of its fingers touch it and it is closing."""
+
+
+class Workbench:
+    """The MuJoCo workbench.
+
+    Args:
+        seed: seeds the camera noise and any jitter; ``reset(seed)`` reseeds.
+        camera_noise: scale of the Kinect depth noise (0 for exact depth).
+        weld_assist: hold a block with a weld once a closing gripper touches it with both
+            fingers (and the hand's carried block always), so grasps do not slip at a coarse
+            physics step. Off, grasps rely on contact friction alone.
+    """
+
+    def __init__(self, seed: int = 0, camera_noise: float = 1.0, weld_assist: bool = True):
+        self.mujoco = _mujoco()
+        mujoco = self.mujoco
+        self.model = build_model()
+        self.data = mujoco.MjData(self.model)
+        self.camera_noise = camera_noise
+        self.weld_assist = weld_assist
+        self._rng = np.random.default_rng(seed)
+        self._hand_mocap = int(
+            self.model.body_mocapid[mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "hand")]
+        )
+        self._block_body = {
+            name: int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, name))
+            for name in layout.BLOCK_NAMES
+        }
+        self._block_qpos = {
+            name: int(
+                self.model.jnt_qposadr[
+                    mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_free")
+                ]
+            )
+            for name in layout.BLOCK_NAMES
+        }
+        self._eq_data0 = self.model.eq_data.copy()
+        self._finger_bodies = {
+            arm: tuple(
+                int(mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, f"{arm}_finger_{side}"))
+                for side in ("l", "r")
+            )
+            for arm in layout.ARM_NAMES
+        }
+        self._arms = {name: SimArmController(self, name) for name in layout.ARM_NAMES}
+        self._cameras: dict[str, RgbdCamera] = {}
+        self._held: dict[str, str] = {}
+        self.reset(seed)
+
+    # -- time ---------------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        """Simulation time (s)."""
+        return float(self.data.time)
+
+    def step(self, dt: float = layout.TIMESTEP) -> None:
+        """Advance the simulation by ``dt`` s (a whole number of physics steps, at least one)."""
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        steps = max(1, round(dt / self.model.opt.timestep))
+        for _ in range(steps):
+            t = self.time
+            for arm in self._arms.values():
+                arm.apply_control(t)
+            self.mujoco.mj_step(self.model, self.data)
+            if self.weld_assist:
+                self._update_grasps()
+
+    def reset(self, seed: int | None = None) -> None:
+        """Blocks, arms and hand back to the start; reseeds the noise if ``seed`` is given."""
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            for camera in self._cameras.values():
+                camera.rng = self._rng
+        self.mujoco.mj_resetData(self.model, self.data)
+        self.model.eq_data[:] = self._eq_data0
+        self.data.eq_active[:] = 0
+        self._held.clear()
+        for spec in layout.BLOCKS:
+            address = self._block_qpos[spec.name]
+            self.data.qpos[address : address + 7] = [
+                spec.position[0],
+                spec.position[1],
+                spec.half_size[2],
+                1.0,
+                0.0,
+                0.0,
+                0.0,
+            ]
+        self.data.mocap_pos[self._hand_mocap] = layout.HAND_START
+        for arm in self._arms.values():
+            arm.reset(np.asarray(layout.REST_POSE, dtype=np.float64))
+        self.mujoco.mj_forward(self.model, self.data)
+
+    # -- parts ----------------------------------------------------------------------------
+
+    def arm(self, name: str) -> SimArmController:
+        """The controller of ``left_arm`` or ``right_arm``."""
+        if name not in self._arms:
+            raise KeyError(f"no arm {name!r}; the arms are {layout.ARM_NAMES}")
+        return self._arms[name]
+
+    def camera(self, name: str = "kinect") -> RgbdCamera:
+        """The RGB-D camera ``name`` (created on first use)."""
+        if name not in self._cameras:
+            self._cameras[name] = RgbdCamera(
+                self.model, self.data, name, self._rng, self.camera_noise
+            )
+        return self._cameras[name]
+
+    def set_hand(self, position: ArrayLike) -> None:
+        """Move the human's hand (a mocap body) to ``position`` (world, m)."""
+        p = np.asarray(position, dtype=np.float64)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"hand position must be a finite (x, y, z), got {position!r}")
+        for k, (lo, hi) in enumerate(HAND_BOUNDS):
+            if not lo <= p[k] <= hi:
+                raise ValueError(
+                    f"hand position {p.tolist()} is outside the workspace: "
+                    f"{'xyz'[k]} must be in [{lo:.3f}, {hi:.3f}] m"
+                )
+        self.data.mocap_pos[self._hand_mocap] = p
+
+    def hand_position(self) -> FloatArray:
+        """Where the hand is (world, m)."""
+        return np.array(self.data.mocap_pos[self._hand_mocap])
+
+    def block_position(self, name: str) -> FloatArray:
+        """Centre of a block (world, m)."""
+        return np.array(self.data.xpos[self._body(name)])
+
+    def block_quat(self, name: str) -> FloatArray:
+        """Orientation of a block (w, x, y, z)."""
+        return np.array(self.data.xquat[self._body(name)])
+
+    def _body(self, name: str) -> int:
+        if name not in self._block_body:
+            raise KeyError(f"no block {name!r}; the blocks are {layout.BLOCK_NAMES}")
+        return self._block_body[name]
+
+    def state(self) -> WorldState:
+        """A snapshot for the world predicates."""
+        return WorldState(
+            t=self.time,
+            blocks={n: self.block_position(n) for n in layout.BLOCK_NAMES},
+            block_quats={n: self.block_quat(n) for n in layout.BLOCK_NAMES},
+            end_effectors={n: a.end_effector_position() for n, a in self._arms.items()},
+            hand=self.hand_position(),
+        )
+
+    # -- holding ------------------------------------------------------------------------
+
+    def held(self) -> dict[str, str]:
+        """What each holder (an arm's name, or ``"hand"``) holds by weld: holder → block."""
+        return dict(self._held)
+
+    def grasp(self, holder: str, block: str) -> None:
+        """Weld ``block`` to ``holder`` (``"hand"`` or an arm) in their current relative pose.
+
+        The human's hand carries blocks this way; arms do it automatically when weld assist
+        is on and a closing gripper touches a block with both fingers.
+        """
+        if holder in self._held:
+            raise ValueError(f"{holder} already holds {self._held[holder]}; release it first")
+        if block in self._held.values():
+            raise ValueError(f"{block} is already held")
+        body = "hand" if holder == "hand" else f"{self.arm(holder).name}_link_5"
+        self._body(block)
+        eq = self.mujoco.mj_name2id(
+            self.model, self.mujoco.mjtObj.mjOBJ_EQUALITY, weld_name(body, block)
+        )
+        self._set_relative_pose(eq, body, block)
+        self.data.eq_active[eq] = 1
+        self._held[holder] = block
+
+    def release(self, holder: str) -> None:
+        """Let go of whatever ``holder`` holds (no-op if nothing)."""
+        block = self._held.pop(holder, None)
+        if block is None:
+            return
+        body = "hand" if holder == "hand" else f"{holder}_link_5"
+        eq = self.mujoco.mj_name2id(
+            self.model, self.mujoco.mjtObj.mjOBJ_EQUALITY, weld_name(body, block)
+        )
+        self.data.eq_active[eq] = 0
+
+    def _set_relative_pose(self, eq: int, holder: str, block: str) -> None:
+        mujoco = self.mujoco
+        h = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, holder)
+        b = self._body(block)
+        rot_h = self.data.xmat[h].reshape(3, 3)
+        rel_pos = rot_h.T @ (self.data.xpos[b] - self.data.xpos[h])
+        inv = np.zeros(4)
+        mujoco.mju_negQuat(inv, self.data.xquat[h])
+        rel_quat = np.zeros(4)
+        mujoco.mju_mulQuat(rel_quat, inv, self.data.xquat[b])
+        # eq_data for a weld: anchor (3), relative pose of body2 in body1: pos (3), quat (4).
+        self.model.eq_data[eq, 0:3] = 0.0
+        self.model.eq_data[eq, 3:6] = rel_pos
+        self.model.eq_data[eq, 6:10] = rel_quat
+        self.model.eq_data[eq, 10] = 1.0
+
+    def _update_grasps(self) -> None:
+        """Weld assist: hold a block a closing gripper touches with both fingers; let go when
+        the gripper opens."""
+        for name, arm in self._arms.items():
+            holding = self._held.get(name)
+            if holding is not None:
+                if arm.gripper_target > arm.gripper() + 0.002:  # opening: let go
+                    self.release(name)
+                continue
+            if arm.gripper_target >= arm.arm.finger_max - 1e-4:  # not asked to close
+                continue
+            block = self._touched_by_both_fingers(name)
+            if block is not None:
+                self.grasp(name, block)
+
+    def _touched_by_both_fingers(self, arm: str) -> str | None:
+        ncon = int(self.data.ncon)
+        if ncon == 0:
+            return None
+        bodies = self.model.geom_bodyid[self.data.contact.geom[:ncon]]  # (ncon, 2)
+        left, right = self._finger_bodies[arm]
+        for block, body in self._block_body.items():
+            touching = (bodies == body).any(axis=1)
+            others = bodies[touching]
+            if (others == left).any() and (others == right).any():
+                return block
+        return None
+
+    def close(self) -> None:
+        """Free rendering contexts."""
+        for camera in self._cameras.values():
+            camera.close()
+        self._cameras.clear()
