@@ -14,8 +14,10 @@ $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 
-# Reinstall whenever the project's dependencies change.
-$(STAMP): pyproject.toml | $(PY)
+# Reinstall whenever the project's dependencies change. System libraries for offscreen
+# rendering (EGL/OSMesa) are installed by apt-get when run as root, else named.
+$(STAMP): pyproject.toml scripts/system-deps.sh | $(PY)
+	bash scripts/system-deps.sh
 	$(PY) -m pip install --quiet -e '.[dev]'
 	@touch $@
 

@@ -2,7 +2,8 @@
 
 MuJoCo picks its rendering backend from ``MUJOCO_GL`` when it is imported. Headless machines
 render on the CPU through EGL (Mesa) or, failing that, OSMesa; a user's own ``MUJOCO_GL`` is
-always respected. Physics works without either; only cameras need one.
+always respected. Physics works without either; only cameras need one. ``import cobench``
+makes the choice, so it happens before anything imports MuJoCo.
 """
 
 from __future__ import annotations
