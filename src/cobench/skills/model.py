@@ -165,7 +165,9 @@ class Skill:
         for edge in self.transitions:
             totals[edge.source] = totals.get(edge.source, 0.0) + edge.count
         best: dict[str, tuple[float, int, tuple[str, ...]]] = {}
-        frontier = [(0.0, order[s], (s,)) for s in self.initiate_states]
+        frontier: list[tuple[float, int, tuple[str, ...]]] = [
+            (0.0, order[s], (s,)) for s in self.initiate_states
+        ]
         while frontier:
             frontier.sort()
             cost, _, route = frontier.pop(0)
