@@ -10,21 +10,27 @@ from cobench import __version__
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from cobench.experiments.live_force import LiveViewOptions, run
-
     tty = sys.stdout.isatty()
-    options = LiveViewOptions(
-        seed=args.seed,
-        speed=args.speed,
-        loops=args.loops,
-        color=tty and not args.plain,
-        animate=tty and not args.plain,
-    )
+    fancy = tty and not args.plain
     try:
-        run(options)
+        if args.view == "hand":
+            from cobench.experiments.live_force import LiveViewOptions, run
+
+            run(
+                LiveViewOptions(args.seed, args.speed, loops=args.loops, color=fancy, animate=fancy)
+            )
+            return 0
+        from cobench.experiments.live_workbench import WorkbenchViewOptions
+        from cobench.experiments.live_workbench import run as run_workbench
+
+        done = run_workbench(
+            WorkbenchViewOptions(
+                args.seed, args.speed, fps=10.0 if fancy else 1.0, color=fancy, animate=fancy
+            )
+        )
     except KeyboardInterrupt:
         return 130
-    return 0
+    return 0 if all(done.values()) else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,15 +43,20 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser(
         "demo",
-        help="live social force of a scripted hand over the workbench table",
-        description="Runs the social force estimator on a scripted 30 Hz hand track (seeded "
-        "tracker noise) and shows the field, the ellipse and the force at the task's landmarks.",
+        help="the simulated workbench doing the construction task, live in the terminal",
+        description="Simulates the workbench (MuJoCo): a scripted human pushes the blue base "
+        "against the green one, the left arm places the red piece across them, and the view "
+        "shows the table, the hand's social force and the task's predicates. Exit 0 when the "
+        "structure is built. --view hand shows the social force of a scripted hand alone.",
+    )
+    demo.add_argument(
+        "--view", choices=["workbench", "hand"], default="workbench", help="what to show"
     )
     demo.add_argument("--seed", type=int, default=0, help="seed of the tracker noise (default 0)")
     demo.add_argument(
         "--speed", type=float, default=1.0, help="1 = real time, 0 = as fast as possible"
     )
-    demo.add_argument("--loops", type=int, default=1, help="how many times to run the script")
+    demo.add_argument("--loops", type=int, default=1, help="--view hand: repetitions")
     demo.add_argument(
         "--plain", action="store_true", help="no colour or animation (one frame per second)"
     )

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
+from cobench.experiments.scripted_build import build
 from cobench.robot.conformance import check_controller
 from cobench.robot.kinematics import tcp_position
-from cobench.robot.youbot import YOUBOT_ARM
 from cobench.sim import layout, predicates, reach
 from cobench.sim.human import HumanScript, SimulatedHuman
 from cobench.sim.workbench import Workbench
@@ -137,30 +137,10 @@ def test_the_hand_picks_and_carries_a_block() -> None:
     assert bench.held() == {}
 
 
-def pick_and_place_red(bench: Workbench, arm: str = "left_arm") -> None:
-    """The scripted arm: open, above red, down, close, lift, over the bases, down, open, up."""
-    red = bench.block_position("red_block")
-    blue, green = bench.block_position("blue_block"), bench.block_position("green_block")
-    top = (blue + green) / 2
-    top[2] = 2 * layout.BASE_HALF[2] + layout.block("red_block").half_size[2]
-    across = (0.0, 1.0, 0.0)
-    opened = YOUBOT_ARM.finger_max
-    reach.grip(bench, arm, opened)
-    for point in (up(red, 0.09), red):
-        reach.move(bench, arm, reach.solve_world(bench, arm, point, fingers_across=across).q, 1.5)
-    reach.grip(bench, arm, 0.0)
-    assert bench.held() == {arm: "red_block"}
-    for point in (up(red, 0.1), up(top, 0.06), up(top, 0.004)):
-        reach.move(bench, arm, reach.solve_world(bench, arm, point, fingers_across=across).q, 1.5)
-    reach.grip(bench, arm, opened)
-    assert bench.held() == {}
-    reach.move(bench, arm, reach.solve_world(bench, arm, up(top, 0.1)).q, 1.0)
-
-
 def test_human_and_arm_build_the_structure_together() -> None:
     bench = Workbench(seed=0)
-    play(bench, PUSH_BLUE)
-    pick_and_place_red(bench)
+    for _ in build(bench):
+        pass
     bench.step(0.5)
     state = bench.state()
     assert predicates.bases_joined(state)
