@@ -63,8 +63,7 @@ def main() -> None:
     capture = median_seconds(camera.capture, repeat=30)
     render = median_seconds(camera._render, repeat=30)
     report(
-        f"RGB-D capture + point cloud, {layout.KINECT_RESOLUTION[0]}x"
-        f"{layout.KINECT_RESOLUTION[1]}",
+        f"RGB-D capture + point cloud, {layout.KINECT_RESOLUTION[0]}x{layout.KINECT_RESOLUTION[1]}",
         f"{1 / capture:.1f} fps",
         f"{capture * 1e3:.1f} ms a frame; {capture / render:.2f}x rendering alone "
         f"({render * 1e3:.1f} ms)",

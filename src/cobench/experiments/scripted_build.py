@@ -31,7 +31,7 @@ PUSH_BLUE = {
 
 def raised(point: FloatArray, dz: float) -> FloatArray:
     """``point`` raised by ``dz`` m."""
-    return np.asarray(point, dtype=float) + np.array([0.0, 0.0, dz])
+    return np.asarray(np.asarray(point, dtype=float) + np.array([0.0, 0.0, dz]))
 
 
 def red_top_position(bench: Workbench) -> FloatArray:

@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from cobench.socialforce import Ellipse
 
@@ -20,8 +21,8 @@ _SHADES = " .:-=+*#%@"
 
 def render(
     ellipses: Sequence[Ellipse],
-    hand: Sequence[float] | None,
-    landmarks: Mapping[str, Sequence[float]] | None = None,
+    hand: ArrayLike | None,
+    landmarks: Mapping[str, ArrayLike] | None = None,
     columns: int = 92,
     color: bool = False,
 ) -> str:
@@ -52,10 +53,11 @@ def render(
 
 
 def _cell(
-    point: Sequence[float], origin: tuple[float, float], resolution: float, shape: tuple[int, ...]
+    point: ArrayLike, origin: tuple[float, float], resolution: float, shape: tuple[int, ...]
 ) -> tuple[int, int]:
-    j = int((point[0] - origin[0]) / resolution)
-    i = shape[0] - 1 - int((point[1] - origin[1]) / (2 * resolution))
+    x, y = (float(v) for v in np.asarray(point, dtype=float)[:2])
+    j = int((x - origin[0]) / resolution)
+    i = shape[0] - 1 - int((y - origin[1]) / (2 * resolution))
     return min(max(i, 0), shape[0] - 1), min(max(j, 0), shape[1] - 1)
 
 
