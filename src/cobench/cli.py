@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.runtime.tasktree.commands import add_commands
 
     add_commands(commands)
+    from cobench.skills.commands import add_commands as add_skill_commands
+
+    add_skill_commands(commands)
     return parser
 
 

@@ -72,6 +72,15 @@ def block(name: str) -> BlockSpec:
     raise KeyError(f"no block {name!r}; the blocks are {BLOCK_NAMES}")
 
 
+def arm_base_pose(name: str) -> np.ndarray:
+    """World pose (4x4) of an arm's ``link_0``: at ``arm_base(name)``, yawed ``ARM_BASE_YAW``."""
+    c, s = math.cos(ARM_BASE_YAW), math.sin(ARM_BASE_YAW)
+    pose = np.eye(4)
+    pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+    pose[:3, 3] = arm_base(name)
+    return pose
+
+
 def arm_base(name: str) -> tuple[float, float, float]:
     """World position of an arm's ``link_0`` origin (on the table top)."""
     if name not in ARM_NAMES:

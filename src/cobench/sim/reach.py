@@ -25,12 +25,7 @@ DOWN = (0.0, 0.0, -1.0)
 
 def base_pose(arm: str) -> FloatArray:
     """World pose (4x4) of an arm's ``link_0``."""
-    x, y, z = layout.arm_base(arm)
-    c, s = math.cos(layout.ARM_BASE_YAW), math.sin(layout.ARM_BASE_YAW)
-    pose = np.eye(4)
-    pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    pose[:3, 3] = (x, y, z)
-    return pose
+    return np.asarray(layout.arm_base_pose(arm), dtype=np.float64)
 
 
 def to_base(arm: str, point: ArrayLike) -> FloatArray:

@@ -1,5 +1,6 @@
 """Keyframe skills (paper §III-C, DESIGN.md §4): state graphs taught kinesthetically."""
 
+from cobench.skills.library import SkillLibrary, load_skill, shipped_library
 from cobench.skills.model import (
     Skill,
     SkillError,
@@ -13,16 +14,22 @@ from cobench.skills.model import (
     state_id,
     with_states,
 )
+from cobench.skills.shl import export_shl, import_shl
 
 __all__ = [
     "Skill",
     "SkillError",
+    "SkillLibrary",
     "SkillState",
     "Transition",
+    "export_shl",
     "finger_feature",
+    "import_shl",
     "joint_feature",
+    "load_skill",
     "reinforce",
     "relative_feature",
+    "shipped_library",
     "staged_keyframes",
     "state_id",
     "with_states",

@@ -63,11 +63,32 @@ class SkillState:
     def __post_init__(self) -> None:
         object.__setattr__(self, "values", MappingProxyType(dict(self.values)))
         object.__setattr__(self, "extras", MappingProxyType(dict(self.extras)))
+        if self.end_effector is not None:
+            position = tuple(self.end_effector)
+            if len(position) != 3 or not all(
+                isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+                for x in position
+            ):
+                raise SkillError(
+                    f"state {self.id!r}: end_effector must be None or 3 finite numbers (m), "
+                    f"got {self.end_effector!r}"
+                )
+            object.__setattr__(self, "end_effector", tuple(float(x) for x in position))
         for name, value in self.values.items():
             if not isinstance(value, int | float) or isinstance(value, bool):
                 raise SkillError(f"state {self.id!r}: feature {name!r} is not a number: {value!r}")
             if not math.isfinite(value):
                 raise SkillError(f"state {self.id!r}: feature {name!r} is not finite: {value!r}")
+
+
+_SEQUENCES = (
+    "features",
+    "transitions",
+    "initiate_states",
+    "goal_states",
+    "preconditions",
+    "postconditions",
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +121,8 @@ class Skill:
     def __post_init__(self) -> None:
         object.__setattr__(self, "states", MappingProxyType(dict(self.states)))
         object.__setattr__(self, "extras", MappingProxyType(dict(self.extras)))
-        object.__setattr__(self, "features", tuple(self.features))
+        for name in _SEQUENCES:
+            object.__setattr__(self, name, tuple(getattr(self, name)))
         if not self.name or not isinstance(self.name, str):
             raise SkillError(f"a skill needs a non-empty name, got {self.name!r}")
         if len(set(self.features)) != len(self.features):
@@ -127,8 +149,17 @@ class Skill:
                         f"skill {self.name!r}: transition {edge.source!r} -> {edge.target!r} "
                         f"names missing state {end!r}"
                     )
-            if not (math.isfinite(edge.count) and edge.count >= 0):
-                raise SkillError(f"skill {self.name!r}: transition count {edge.count!r} < 0")
+            count = edge.count
+            if not (
+                isinstance(count, int | float)
+                and not isinstance(count, bool)
+                and math.isfinite(count)
+                and count >= 0
+            ):
+                raise SkillError(
+                    f"skill {self.name!r}: transition {edge.source!r} -> {edge.target!r}: count "
+                    f"must be a finite number >= 0, got {count!r}"
+                )
 
     def state(self, sid: str) -> SkillState:
         """The state ``sid`` (``KeyError`` naming the skill if absent)."""
@@ -154,7 +185,8 @@ class Skill:
         """State ids from an initiate state to a goal state along the most reinforced edges.
 
         The most probable path, where each edge's probability is its count over the counts
-        leaving its source (Dijkstra on ``-log p``); ties go to the state recorded first.
+        leaving its source (Dijkstra on ``-log p``); among equally probable routes (to 1e-9),
+        the one whose first differing state was recorded first.
         A skill without a goal reachable from an initiate state returns the longest chain
         the strongest edges give (so a trained-but-unfinished skill still plays).
         """
@@ -164,25 +196,27 @@ class Skill:
         totals: dict[str, float] = {}
         for edge in self.transitions:
             totals[edge.source] = totals.get(edge.source, 0.0) + edge.count
-        best: dict[str, tuple[float, int, tuple[str, ...]]] = {}
-        frontier: list[tuple[float, int, tuple[str, ...]]] = [
-            (0.0, order[s], (s,)) for s in self.initiate_states
-        ]
+        best: dict[str, tuple[str, ...]] = {}
+        # (cost rounded for ties, recording order of the route, cost, route)
+        Entry = tuple[float, tuple[int, ...], float, tuple[str, ...]]
+        frontier: list[Entry] = [(0.0, (order[s],), 0.0, (s,)) for s in self.initiate_states]
         while frontier:
             frontier.sort()
-            cost, _, route = frontier.pop(0)
+            _, ranks, cost, route = frontier.pop(0)
             here = route[-1]
             if here in best:
                 continue
-            best[here] = (cost, order[here], route)
+            best[here] = route
             if self.is_goal(here):
                 return route
             for edge in self.outgoing(here):
                 if edge.target in best or edge.count <= 0:
                     continue
-                p = edge.count / totals[here]
-                frontier.append((cost - math.log(p), order[edge.target], (*route, edge.target)))
-        return max((r for _, _, r in best.values()), key=len)
+                step = cost - math.log(edge.count / totals[here])
+                frontier.append(
+                    (round(step, 9), (*ranks, order[edge.target]), step, (*route, edge.target))
+                )
+        return max(best.values(), key=len)
 
     def keyframe_positions(self) -> list[tuple[float, float, float]]:
         """End-effector positions of the keyframes along ``path()`` that have one."""

@@ -1,0 +1,186 @@
+"""Reading and writing skill files: strict JSON parsing, field-by-field checks that name the
+file and the field, and atomic writes. Shared by the lab format and the library format."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable
+from contextlib import suppress
+from pathlib import Path
+from typing import Any, NoReturn
+
+from cobench.skills.model import SkillError
+
+
+class _DuplicateKeyError(Exception):
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    found: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in found:
+            raise _DuplicateKeyError(key)
+        found[key] = value
+    return found
+
+
+def read_json(path: str | os.PathLike[str]) -> tuple[Any, str]:
+    """The JSON document in ``path`` and the name errors use for it.
+
+    ``FileNotFoundError`` (or another ``OSError``) if it cannot be read; ``SkillError`` naming
+    the file if it is not UTF-8, not JSON, or repeats a key within an object (which a plain
+    ``json.load`` would silently resolve to the last value).
+    """
+    source = os.fspath(path)
+    raw = Path(source).read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise SkillError(f"{source}: not UTF-8 text ({error})") from None
+    return parse_json(text, source), source
+
+
+def parse_json(text: str, source: str) -> Any:
+    """``text`` parsed as JSON; ``SkillError`` naming ``source`` if it is not JSON."""
+    try:
+        return json.loads(text, object_pairs_hook=_unique_pairs)
+    except json.JSONDecodeError as error:
+        raise SkillError(
+            f"{source}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}"
+        ) from None
+    except _DuplicateKeyError as error:
+        raise SkillError(f"{source}: key {error.key!r} appears twice in one JSON object") from None
+
+
+def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` to ``path`` so that readers see the old file or the new one, never a part.
+
+    The text goes to a temporary file in the same folder, is flushed and synced, replaces
+    ``path`` in one rename, and the folder is synced so the rename survives a power cut. If
+    anything fails the temporary file is removed and the old file is left as it was.
+    """
+    target = Path(path)
+    fd, temporary = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, target)
+    except BaseException:
+        with suppress(OSError):
+            os.unlink(temporary)
+        raise
+    sync_folder(target.parent)
+    return target
+
+
+def sync_folder(folder: Path) -> None:
+    """fsync a folder so renames in it are durable (a no-op where folders cannot be opened)."""
+    if os.name != "posix":  # pragma: no cover - Windows cannot open folders
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def type_name(value: Any) -> str:
+    """A JSON reader's name for the type of ``value``."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return "a number"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "an object"
+    return type(value).__name__
+
+
+class Reader:
+    """Checks on a parsed document; every failure is a ``SkillError`` ``"{source}: {where}: ..."``.
+
+    ``where`` is the field's path in the document, e.g. ``StateGraph.InternalStates[2].Hash``.
+    """
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, message: str) -> NoReturn:
+        """Raise the error for ``where``."""
+        prefix = f"{self.source}: {where}: " if where else f"{self.source}: "
+        raise SkillError(prefix + message)
+
+    def object(self, value: Any, where: str) -> dict[str, Any]:
+        """``value`` if it is a JSON object."""
+        if not isinstance(value, dict):
+            self.fail(where, f"expected an object, got {type_name(value)}")
+        return value
+
+    def array(self, value: Any, where: str) -> list[Any]:
+        """``value`` if it is a JSON array."""
+        if not isinstance(value, list):
+            self.fail(where, f"expected an array, got {type_name(value)}")
+        return value
+
+    def string(self, value: Any, where: str, *, empty: bool = False) -> str:
+        """``value`` if it is a string (non-empty unless ``empty``)."""
+        if not isinstance(value, str):
+            self.fail(where, f"expected a string, got {type_name(value)}")
+        if not value and not empty:
+            self.fail(where, "expected a non-empty string")
+        return value
+
+    def number(self, value: Any, where: str, *, minimum: float | None = None) -> float:
+        """``value`` as a float if it is a finite JSON number (not a boolean), ``>= minimum``."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            self.fail(where, f"expected a number, got {type_name(value)} {value!r}")
+        number = float(value)
+        if not math.isfinite(number):
+            self.fail(where, f"expected a finite number, got {value!r}")
+        if minimum is not None and number < minimum:
+            self.fail(where, f"expected a number >= {minimum:g}, got {value!r}")
+        return number
+
+    def field(self, obj: dict[str, Any], key: str, where: str) -> Any:
+        """``obj[key]``; an error naming ``where.key`` if it is missing."""
+        if key not in obj:
+            self.fail(join(where, key), "missing (a required field)")
+        return obj[key]
+
+    def only(self, obj: dict[str, Any], allowed: Iterable[str], where: str) -> None:
+        """An error if ``obj`` has a key outside ``allowed``."""
+        known = list(allowed)
+        for key in obj:
+            if key not in known:
+                self.fail(join(where, key), f"unknown field (expected one of {known})")
+
+    def ids(
+        self, value: Any, where: str, known: Callable[[str], bool], *, what: str = "state"
+    ) -> list[str]:
+        """``value`` if it is an array of strings that each satisfy ``known``."""
+        out: list[str] = []
+        for k, item in enumerate(self.array(value, where)):
+            sid = self.string(item, f"{where}[{k}]")
+            if not known(sid):
+                self.fail(f"{where}[{k}]", f"unknown {what} {sid!r}")
+            out.append(sid)
+        return out
+
+
+def join(where: str, key: str) -> str:
+    """The path of field ``key`` inside the field ``where``."""
+    return f"{where}.{key}" if where else key
