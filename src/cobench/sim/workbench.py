@@ -164,6 +164,30 @@ class Workbench:
         """Orientation of a block (w, x, y, z)."""
         return np.array(self.data.xquat[self._body(name)])
 
+    def move_block(self, name: str, xy: ArrayLike) -> None:
+        """Put block ``name`` at rest, upright, with its centre over ``xy`` (table-plane x, y
+        in m) on the table top, as between trials. Nothing checks that it does not overlap
+        another block or an arm; a held block is refused."""
+        self._body(name)
+        p = np.asarray(xy, dtype=np.float64)
+        if p.shape != (2,) or not np.all(np.isfinite(p)):
+            raise ValueError(f"block position must be a finite (x, y), got {xy!r}")
+        half = layout.block(name).half_size
+        for k in range(2):
+            limit = layout.TABLE_SIZE[k] / 2 - half[k]
+            if not -limit <= p[k] <= limit:
+                raise ValueError(
+                    f"{name} at {p.tolist()} would not be on the table: {'xy'[k]} must be in "
+                    f"[{-limit:.3f}, {limit:.3f}] m"
+                )
+        if name in self._held.values():
+            raise ValueError(f"{name} is held; release it before moving it")
+        address = self._block_qpos[name]
+        self.data.qpos[address : address + 7] = [p[0], p[1], half[2], 1.0, 0.0, 0.0, 0.0]
+        dof = int(self.model.jnt_dofadr[self.model.body_jntadr[self._block_body[name]]])
+        self.data.qvel[dof : dof + 6] = 0.0
+        self.mujoco.mj_forward(self.model, self.data)
+
     def _body(self, name: str) -> int:
         if name not in self._block_body:
             raise KeyError(f"no block {name!r}; the blocks are {layout.BLOCK_NAMES}")
