@@ -33,6 +33,12 @@ def _demo(args: argparse.Namespace) -> int:
     return 0 if all(done.values()) else 1
 
 
+def _train(args: argparse.Namespace) -> int:
+    from cobench.experiments.training_session import main as train
+
+    return train(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cobench",
@@ -62,6 +68,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.set_defaults(handler=_demo)
 
+    train = commands.add_parser(
+        "train",
+        help="teach a skill kinesthetically on the simulated arm (commands on stdin)",
+        description="Jog the simulated arm in joint or Cartesian space, set keyframes, finish "
+        "to save. Teaching an existing skill again merges the demonstration into it.",
+    )
+    train.add_argument("name", help="the skill's name")
+    train.add_argument("--arm", choices=["left_arm", "right_arm"], default="left_arm")
+    train.add_argument("--reference", help="default object keyframes are relative to")
+    train.add_argument("--library", help="skill library directory (default: per-user)")
+    train.set_defaults(handler=_train)
+
     from cobench.runtime.tasktree.commands import add_commands
 
     add_commands(commands)
@@ -77,7 +95,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    return int(args.handler(args))
+    try:
+        return int(args.handler(args))
+    except BrokenPipeError:  # the reader went away (``cobench ... | head``): not an error
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":

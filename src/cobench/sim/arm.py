@@ -114,6 +114,11 @@ class SimArmController:
     # -- simulation ---------------------------------------------------------------------
 
     @property
+    def trajectory_duration(self) -> float:
+        """Seconds the current trajectory takes (after stretching to the speed limits)."""
+        return float(self._trajectory[3])
+
+    @property
     def target(self) -> FloatArray:
         """The end of the current trajectory."""
         return np.array(self._trajectory[2])

@@ -85,11 +85,19 @@ def layout_limits_j5() -> tuple[float, float]:
     return joint.lower, joint.upper
 
 
+MOVE_TIMEOUT = 5.0
+"""Seconds past its planned duration a motion may take before ``move`` stops waiting."""
+
+
 def move(bench: Workbench, arm: str, q: ArrayLike, duration: float, settle: float = 0.3) -> None:
-    """Command ``q`` and step the simulation until the arm arrives (plus ``settle`` s)."""
+    """Command ``q`` and step the simulation until the arm arrives (plus ``settle`` s).
+
+    ``duration`` 0 moves as fast as the joint velocity limits allow. Gives up after
+    ``MOVE_TIMEOUT`` s more than the motion should take (an arm blocked by an obstacle).
+    """
     controller = bench.arm(arm)
     controller.command_joints(q, duration)
-    deadline = bench.time + duration * 3 + 2.0
+    deadline = bench.time + controller.trajectory_duration + MOVE_TIMEOUT
     while controller.is_moving() and bench.time < deadline:
         bench.step(0.01)
     bench.step(settle)
