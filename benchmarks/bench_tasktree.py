@@ -27,6 +27,7 @@ from typing import Any
 from _harness import median_seconds, report
 from cobench.runtime.bus import InProcessBus
 from cobench.runtime.tasktree import TaskStore, TaskTreeClient, TaskTreeManager
+from cobench.runtime.tasktree.store import read_history
 from cobench.tasks import TaskTree, parse_definition
 
 ROLES = 64
@@ -253,9 +254,7 @@ def bench_zenoh(work: Path) -> float:
         target="≥ 2,000 ops/s with 32 clients over Zenoh",
         ok=tasks32[0] >= TARGET_OPS and refused == 0,
     )
-    store = TaskStore(work / "zenoh.db")
-    history = store.history()
-    store.close()
+    history = read_history(work / "zenoh.db")  # the manager still runs: read-only
     acknowledged = len(solo["latencies"]) + sum(len(r["latencies"]) for r in results["tasks"])
     acknowledged -= refused
     report(

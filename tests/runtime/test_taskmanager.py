@@ -691,3 +691,16 @@ def test_concurrent_random_requests_are_serialised(
     recorder.wait_for_version(replay.version)
     assert [event["version"] for event in recorder.events] == list(range(1, replay.version + 1))
     assert recorder.states[-1] == snapshot
+
+
+def test_the_log_can_be_read_while_the_manager_holds_the_database(
+    client: TaskTreeClient, manager: TaskTreeManager, db: Path
+) -> None:
+    from cobench.runtime.tasktree.store import StoreError, TaskStore, read_history
+
+    client.claim("join_bases", "robot")
+    client.claim("place_top", "human")
+    assert read_history(db) == manager.store.history()
+    assert [row[0] for row in read_history(db)] == [1, 2]
+    with pytest.raises(StoreError, match="another task tree manager"):
+        TaskStore(db)

@@ -135,6 +135,18 @@ class TaskStore:
         self._lock.close()
 
 
+def read_history(path: str | Path) -> list[tuple[int, str, str, str]]:
+    """The accepted changes in a manager's database, read-only: safe while the manager runs
+    (for audits, benchmarks and tests; it takes no lock and writes nothing)."""
+    uri = f"{Path(path).resolve().as_uri()}?mode=ro"
+    db = sqlite3.connect(uri, uri=True)
+    try:
+        rows = db.execute("SELECT version, op, node, agent FROM changes ORDER BY version")
+        return [(int(v), str(o), str(n), str(a)) for v, o, n, a in rows]
+    finally:
+        db.close()
+
+
 def _exclusive_lock(path: Path) -> IO[bytes]:
     """Hold ``PATH.lock`` for as long as the store is open: one manager per database."""
     handle = open(path.with_name(path.name + ".lock"), "ab")  # noqa: SIM115 - held open
