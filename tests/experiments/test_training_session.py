@@ -107,3 +107,36 @@ def test_cobench_train_reads_commands_from_stdin(tmp_path: Path) -> None:
     assert "error: unknown command 'bogus'" in result.stdout
     assert "saved as pick" in result.stdout
     assert SkillLibrary(tmp_path).names() == ["pick"]
+
+
+def test_a_bad_skill_name_is_refused_before_any_teaching(tmp_path: Path) -> None:
+    from cobench.skills.model import SkillError
+
+    with pytest.raises(SkillError, match="file name"):
+        session(tmp_path, name="pick red")
+
+
+def test_a_failed_save_keeps_the_demonstration_for_a_retry(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    teacher = session(tmp_path)
+    for line in PICK[:2]:
+        teacher.execute(line)
+    real_save = SkillLibrary.save
+
+    def full_disk(self: SkillLibrary, skill: object) -> None:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(SkillLibrary, "save", full_disk)
+    with pytest.raises(CommandError, match="type 'finish' again"):
+        teacher.execute("finish")
+    monkeypatch.setattr(SkillLibrary, "save", real_save)
+    assert teacher.execute("finish").done
+    assert SkillLibrary(tmp_path).load("pick").path()
+
+
+def test_jogging_works_with_a_joint_resting_on_its_stop(tmp_path: Path) -> None:
+    teacher = session(tmp_path)
+    teacher.execute("joints 0 1 -1 1 5.847")
+    teacher.execute("joint 4 0.1")
+    assert teacher.controller.joint_positions()[3] == pytest.approx(1.1, abs=2e-3)

@@ -11,6 +11,7 @@ import pytest
 from cobench.experiments.scripted_build import build
 from cobench.robot.conformance import check_controller
 from cobench.robot.kinematics import tcp_position
+from cobench.robot.youbot import YOUBOT_ARM
 from cobench.sim import layout, predicates, reach
 from cobench.sim.human import HumanScript, SimulatedHuman
 from cobench.sim.workbench import Workbench
@@ -249,3 +250,46 @@ def test_reset_restores_the_start() -> None:
     assert bench.time == 0.0
     assert np.array_equal(bench.data.qpos, start)
     assert not bench.arm("left_arm").is_moving()
+
+
+def test_a_gripper_closing_on_a_block_the_hand_holds_does_not_break_the_step() -> None:
+    bench = Workbench(seed=0)
+    bench.grasp("hand", "red_block")
+    for _ in robot_part_steps(bench):
+        pass
+    assert bench.held() == {"hand": "red_block"}
+
+
+def robot_part_steps(bench: Workbench):  # the arm reaches for red, which the hand holds
+    from cobench.experiments.scripted_build import robot_part
+
+    for k, label in enumerate(robot_part(bench)):
+        if label == "lift red" or k > 2000:
+            return
+        yield label
+
+
+def test_the_sim_gripper_moves_at_the_real_speed_reports_motion_and_stops() -> None:
+    bench = Workbench(seed=0)
+    arm = bench.arm("left_arm")
+    arm.command_gripper(0.0)
+    bench.step(0.1)
+    assert arm.is_moving(), "the fingers are still travelling"
+    stroke = YOUBOT_ARM.finger_max / YOUBOT_ARM.finger_velocity
+    assert arm.gripper() > YOUBOT_ARM.finger_max * (1 - 0.1 / stroke) - 1e-3
+    arm.stop()
+    held = arm.gripper()
+    bench.step(0.5)
+    assert arm.gripper() == pytest.approx(held, abs=3e-4)
+    arm.command_gripper(0.0)
+    bench.step(stroke + 0.3)
+    assert not arm.is_moving()
+    assert arm.gripper() < 1e-3
+
+
+def test_a_script_target_out_of_the_hands_reach_is_refused_when_read() -> None:
+    from cobench.sim.human import ScriptError
+
+    bad = {"actions": [{"action": "reach", "target": [0, -0.2, -0.05], "duration": 1.0}]}
+    with pytest.raises(ScriptError, match="out of the hand's reach"):
+        HumanScript.from_dict(bad)

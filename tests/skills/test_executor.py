@@ -450,3 +450,21 @@ def test_the_executor_plays_a_staged_demonstration(repetitions: int) -> None:
     if sequence:
         start = [skill.state("s0").values[j] for j in JOINTS]
         assert np.allclose(arm.joint_positions(), start), "back where it started"
+
+
+class _BrokenArm(FakeArmController):
+    """A driver that loses its connection: every joint command raises."""
+
+    def command_joints(self, q: object, duration: float) -> None:
+        raise RuntimeError("youBot driver: EtherCAT link down")
+
+
+def test_a_controller_that_raises_fails_the_execution_and_stops_the_arm() -> None:
+    arm = _BrokenArm()
+    executor = SkillExecutor(arm)
+    with pytest.raises(RuntimeError, match="EtherCAT"):
+        executor.start(chain([joints(q) for q in POSES], features=JOINTS), arm.time)
+    assert executor.state is ExecutionState.FAILED
+    assert not executor.active
+    assert "controller raised" in executor.reason
+    assert [e.kind for e in executor.events] == ["failed"]

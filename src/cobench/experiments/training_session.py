@@ -18,11 +18,12 @@ from typing import TextIO
 import numpy as np
 
 from cobench.robot.controller import validate_joint_command
+from cobench.robot.youbot import YOUBOT_ARM
 from cobench.sim import layout, reach
 from cobench.sim.skill_world import BenchWorld
 from cobench.sim.workbench import Workbench
 from cobench.skills.features import arm_features, relative_features
-from cobench.skills.library import SkillLibrary
+from cobench.skills.library import SkillLibrary, check_skill_name
 from cobench.skills.model import Skill, SkillError
 from cobench.skills.trainer import KinestheticTrainer, TrainerError
 
@@ -69,8 +70,10 @@ class TrainingSession:
         self.bench = bench
         self.arm = arm
         self.library = library
+        check_skill_name(name)
         self.controller = bench.arm(arm)
         self.trainer = KinestheticTrainer(self.controller, BenchWorld(bench))
+        self._unsaved: Skill | None = None
         existing = library.load(name) if name in library else None
         features = None
         if existing is None:
@@ -134,7 +137,9 @@ class TrainingSession:
         if len(args) != 2 or not args[0].isdigit() or not 1 <= int(args[0]) <= 5:
             raise CommandError("usage: joint K DELTA  (K from 1 to 5)")
         delta = self._numbers(args[1:], 1, "joint K DELTA")[0]
-        q = self.controller.joint_positions()
+        lower, upper = np.array(YOUBOT_ARM.lower), np.array(YOUBOT_ARM.upper)
+        # A joint resting on its stop can read a hair past it: jog from the clipped reading.
+        q = np.clip(self.controller.joint_positions(), lower, upper)
         q[int(args[0]) - 1] += delta
         return self._go(q)
 
@@ -192,8 +197,16 @@ class TrainingSession:
         return Outcome(f"{len(self.trainer.keyframes)} keyframe(s) left")
 
     def _finish(self, args: list[str]) -> Outcome:
-        skill = self.trainer.finish(goal=True)
-        self.library.save(skill)
+        skill = self._unsaved or self.trainer.finish(goal=True)
+        try:
+            self.library.save(skill)
+        except OSError as error:  # keep the demonstration: 'finish' again once fixed
+            self._unsaved = skill
+            raise CommandError(
+                f"could not save {skill.name}: {error}; the demonstration is kept, type "
+                "'finish' again to retry"
+            ) from None
+        self._unsaved = None
         verb = "merged into" if self.merging else "saved as"
         return Outcome(
             f"{verb} {skill.name}: {len(skill.states)} states, path of {len(skill.path())}",

@@ -1,4 +1,4 @@
-"""The simulated workbench in MuJoCo: the only package of cobench that imports the simulator.
+"""The simulated workbench in MuJoCo (``cobench.robot``'s arm model and IK use MuJoCo too).
 
 ``Workbench`` holds the model (two youBot arms, three blocks, the human's hand, the overhead
 Kinect); ``predicates`` says whether the construction task's goals hold.

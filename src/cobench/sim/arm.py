@@ -30,6 +30,9 @@ PEAK_SPEED_RATIO = 1.875
 SPEED_MARGIN = 0.85
 """Fraction of each joint's velocity limit the trajectory may use (tracking overshoots)."""
 
+FINGER_SETTLED_SPEED = 0.002
+"""m/s: below this the fingers count as still (a closed grip on a block stops them)."""
+
 SETTLED_SPEED = 0.02
 """rad/s: below this on every joint, after its trajectory ended, the arm counts as still."""
 
@@ -68,6 +71,7 @@ class SimArmController:
         fingers = [f"{name}_finger_l", f"{name}_finger_r"]
         self._finger_qpos = np.array([joint_address(f)[0] for f in fingers])
         self._finger_ctrl = np.array([actuator(f) for f in fingers])
+        self._finger_qvel = np.array([joint_address(f)[1] for f in fingers])
         self._tcp_site = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"{name}_tcp"))
         self.reset(np.asarray(layout.REST_POSE, dtype=np.float64))
 
@@ -93,17 +97,21 @@ class SimArmController:
     def command_gripper(self, width: float) -> None:
         """Open each finger to ``width`` m (0 closes the gripper)."""
         self._gripper_target = validate_gripper_command(width, self.arm)
-        self.bench.data.ctrl[self._finger_ctrl] = self._gripper_target
 
     def stop(self) -> None:
-        """Hold the current position."""
+        """Hold the current position, fingers included."""
         q = self.joint_positions()
         self._trajectory = (self.bench.time, q, q, 0.0)
+        self._gripper_target = self._finger_setpoint = self.gripper()
 
     def is_moving(self) -> bool:
         """Whether a trajectory is playing or the arm has not yet settled."""
         t0, _, _, duration = self._trajectory
         if self.bench.time < t0 + duration:
+            return True
+        if self._finger_setpoint != self._gripper_target:  # the fingers are still travelling
+            return True
+        if np.any(np.abs(self.bench.data.qvel[self._finger_qvel]) > FINGER_SETTLED_SPEED):
             return True
         return bool(np.any(np.abs(self.bench.data.qvel[self._qvel]) > SETTLED_SPEED))
 
@@ -135,7 +143,9 @@ class SimArmController:
         data.qvel[self._qvel] = 0.0
         data.ctrl[self._ctrl] = q
         self._gripper_target = self.arm.finger_max if gripper is None else gripper
+        self._finger_setpoint = self._gripper_target
         data.qpos[self._finger_qpos] = self._gripper_target
+        data.qvel[self._finger_qvel] = 0.0
         data.ctrl[self._finger_ctrl] = self._gripper_target
         self._trajectory = (self.bench.time, q.copy(), q.copy(), 0.0)
 
@@ -159,3 +169,10 @@ class SimArmController:
         self.bench.data.ctrl[self._ctrl] = np.clip(
             position + self._lead * velocity, self._ctrl_low, self._ctrl_high
         )
+        # Fingers travel at the gripper's real speed, like the youBot's driver moves them.
+        step = self.arm.finger_velocity * float(self.bench.model.opt.timestep)
+        gap = self._gripper_target - self._finger_setpoint
+        self._finger_setpoint = (
+            self._gripper_target if abs(gap) <= step else self._finger_setpoint + np.sign(gap) * step
+        )
+        self.bench.data.ctrl[self._finger_ctrl] = self._finger_setpoint

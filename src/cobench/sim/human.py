@@ -79,6 +79,11 @@ class Action:
             value = getattr(self, name)
             if value is None or len(value) != size or not all(math.isfinite(v) for v in value):
                 raise ScriptError(f"{where}: {name} must be {size} finite numbers, got {value!r}")
+        for name in ("target", "to"):
+            value = getattr(self, name)
+            problem = None if value is None else layout.within_hand_bounds(value)
+            if problem is not None:
+                raise ScriptError(f"{where}: {name} is out of the hand's reach: {problem}")
         if self.kind in ("push", "pick") and self.block not in layout.BLOCK_NAMES:
             raise ScriptError(
                 f"{where}: block must be one of {layout.BLOCK_NAMES}, got {self.block!r}"
@@ -218,7 +223,8 @@ class SimulatedHuman:
     def _jitter(self, point: FloatArray) -> FloatArray:
         noise = self.rng.normal(0.0, self.script.target_noise, 3)
         noise[2] = 0.0
-        return point + noise
+        low, high = np.array(layout.HAND_BOUNDS).T
+        return np.asarray(np.clip(point + noise, low, high))
 
     def _targets(self, action: Action, here: FloatArray) -> list[FloatArray]:
         """Waypoints after the start, resolved against the world as it is now."""
@@ -283,7 +289,10 @@ class SimulatedHuman:
 
     def _finish(self, action: Action) -> None:
         if action.kind == "pick" and action.block is not None:
-            self.bench.grasp("hand", action.block)
+            try:
+                self.bench.grasp("hand", action.block)
+            except ValueError as refused:  # an arm holds it: the human's hand comes away empty
+                self.log.append((self.bench.time, "pick refused", str(refused)))
         elif action.kind == "place":
             self.bench.release("hand")
 

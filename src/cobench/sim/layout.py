@@ -108,6 +108,22 @@ def kinect_depth_sigma(depth: FloatOrArray) -> FloatOrArray:
 HAND_START = (0.0, -0.33, 0.12)
 """The human's hand at rest, above the near edge."""
 
+HAND_BOUNDS = (
+    (-TABLE_SIZE[0] / 2 - 0.2, TABLE_SIZE[0] / 2 + 0.2),
+    (-TABLE_SIZE[1] / 2 - 0.3, TABLE_SIZE[1] / 2 + 0.1),
+    (0.0, 1.0),
+)
+"""Where the hand may be put (m), per axis: over and around the table, not below its top."""
+
+
+def within_hand_bounds(point: tuple[float, ...]) -> str | None:
+    """None if the hand may be at ``point``; otherwise what is wrong with it."""
+    for k, (lo, hi) in enumerate(HAND_BOUNDS[: len(point)]):
+        if not lo <= point[k] <= hi:
+            return f"{'xyz'[k]} = {point[k]} is outside [{lo:.3f}, {hi:.3f}] m"
+    return None
+
+
 HAND_RADIUS = 0.04
 """Half-width of the gloved hand (m)."""
 

@@ -29,7 +29,7 @@ def base_pose(arm: str) -> FloatArray:
 
 
 def to_base(arm: str, point: ArrayLike) -> FloatArray:
-    """A world point (or direction with ``w=0`` semantics left to the caller) in the base frame."""
+    """A world point in an arm's base frame (points only: the translation is applied)."""
     pose = base_pose(arm)
     return np.asarray(pose[:3, :3].T @ (np.asarray(point, dtype=float) - pose[:3, 3]))
 

@@ -19,12 +19,7 @@ from cobench.sim.world import build_model, weld_name
 
 FloatArray = NDArray[np.float64]
 
-HAND_BOUNDS = (
-    (-layout.TABLE_SIZE[0] / 2 - 0.2, layout.TABLE_SIZE[0] / 2 + 0.2),
-    (-layout.TABLE_SIZE[1] / 2 - 0.3, layout.TABLE_SIZE[1] / 2 + 0.1),
-    (0.0, 1.0),
-)
-"""Where the hand may be put (m): over and around the table, not below its top."""
+HAND_BOUNDS = layout.HAND_BOUNDS
 
 GRASP_CONTACT_FINGERS = 2
 """A gripper holds a block when this many of its fingers touch it and it is closing."""
@@ -276,7 +271,10 @@ class Workbench:
             return None
         bodies = self.model.geom_bodyid[self.data.contact.geom[:ncon]]  # (ncon, 2)
         left, right = self._finger_bodies[arm]
+        held = set(self._held.values())
         for block, body in self._block_body.items():
+            if block in held:  # another holder has it: no weld tug-of-war
+                continue
             touching = (bodies == body).any(axis=1)
             others = bodies[touching]
             if (others == left).any() and (others == right).any():

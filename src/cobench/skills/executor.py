@@ -257,9 +257,10 @@ class SkillExecutor:
         """Begin playing ``keyframes`` of ``skill`` (its ``path()`` by default; e.g. a
         ``staged_demonstration``) at time ``now``; commands the first keyframe.
 
-        ``SkillError`` (and nothing moves) if the skill cannot be played: unknown states, no
-        path, values outside the limits, object-relative keyframes without a world and a
-        solver, features of another arm. An empty ``keyframes`` is done at once.
+        ``SkillError`` (and nothing moves) if the skill cannot be played: no path, values
+        outside the limits, object-relative keyframes without a world and a
+        solver, features of another arm; ``KeyError`` for keyframes the skill does not have.
+        An empty ``keyframes`` is done at once.
         """
         if self.active:
             raise ExecutorError(
@@ -413,6 +414,9 @@ class SkillExecutor:
         except ValueError as error:
             self._fail(f"keyframe {self._index} ({state.id}): the arm refused it: {error}")
             return
+        except Exception as error:  # the controller itself broke: stop, fail, tell the caller
+            self._fail(f"keyframe {self._index} ({state.id}): the controller raised: {error}")
+            raise
         self._target = q
         self._settle_until = now + (stroke + self.gripper_settle if stroke > 0 else 0.0)
         self._deadline = now + self.patience * max(duration, stroke) + 2.0

@@ -237,10 +237,12 @@ def joint_target(
     values: Mapping[str, float], arm: str, current: npt.ArrayLike, spec: ArmSpec = YOUBOT_ARM
 ) -> FloatArray:
     """Joint angles a keyframe asks for: its ``{arm}_joint_k`` values, and ``current`` for the
-    joints it does not record (a skill over a few joints leaves the others where they are)."""
+    joints it does not record (a skill over a few joints leaves the others where they are;
+    their reading is clipped into the limits, since a joint on its stop can read a hair past)."""
     q = np.array(current, dtype=np.float64)
     if q.shape != (spec.dof,):
         raise ValueError(f"current must have {spec.dof} joint angles, got shape {q.shape}")
+    q = np.clip(q, np.array(spec.lower), np.array(spec.upper))
     for k in range(spec.dof):
         name = joint_feature(arm, k + 1)
         if name in values:
