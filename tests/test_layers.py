@@ -8,7 +8,9 @@ import pytest
 FORBIDDEN = ("mujoco", "mink", "zenoh", "cobench.sim", "cobench.runtime", "cobench.web")
 
 
-@pytest.mark.parametrize("package", ["cobench.socialforce", "cobench.tasks", "cobench.skills"])
+@pytest.mark.parametrize(
+    "package", ["cobench.socialforce", "cobench.tasks", "cobench.skills", "cobench.planning"]
+)
 def test_a_core_package_imports_without_the_simulator_or_the_network(package: str) -> None:
     probe = (
         f"import sys, {package}\n"
