@@ -80,6 +80,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--library", help="skill library directory (default: per-user)")
     train.set_defaults(handler=_train)
 
+    evaluate = commands.add_parser(
+        "eval",
+        help="measure a component against the simulator's truth (eval tracker)",
+        description="Evaluations on the simulated workbench; each prints its figures.",
+    )
+    from cobench.experiments.eval_tracker import add_command as add_tracker_eval
+
+    add_tracker_eval(evaluate.add_subparsers(dest="evaluation", metavar="WHAT", required=True))
+
     from cobench.runtime.tasktree.commands import add_commands
 
     add_commands(commands)

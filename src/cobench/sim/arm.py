@@ -10,6 +10,7 @@ track it at every physics step, with velocity feed-forward.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -172,7 +173,8 @@ class SimArmController:
         # Fingers travel at the gripper's real speed, like the youBot's driver moves them.
         step = self.arm.finger_velocity * float(self.bench.model.opt.timestep)
         gap = self._gripper_target - self._finger_setpoint
-        self._finger_setpoint = (
-            self._gripper_target if abs(gap) <= step else self._finger_setpoint + np.sign(gap) * step
-        )
+        if abs(gap) <= step:
+            self._finger_setpoint = self._gripper_target
+        else:
+            self._finger_setpoint += math.copysign(step, gap)
         self.bench.data.ctrl[self._finger_ctrl] = self._finger_setpoint

@@ -55,7 +55,8 @@ class RgbdCamera:
     Colour and depth come from a single render pass (``mjr_readPixels`` reads both buffers).
 
     Args:
-        model, data: the MuJoCo model and data (the data is read, never changed).
+        model, data: the MuJoCo model and data (its state is read, never changed; derived
+            positions are brought up to date before each render).
         name: the camera's name in the model.
         rng: source of the depth noise.
         noise: scale of the Kinect noise model (0 for exact depth).
@@ -118,6 +119,10 @@ class RgbdCamera:
         mj = self._mujoco
         gl, context, scene, camera, option, viewport = self._context()
         gl.make_current()
+        # Show the world as it is now (a hand moved since the last step included): derived
+        # positions only, the simulation's state is untouched.
+        mj.mj_kinematics(self.model, self.data)
+        mj.mj_camlight(self.model, self.data)
         mj.mjv_updateScene(
             self.model, self.data, option, None, camera, mj.mjtCatBit.mjCAT_ALL, scene
         )

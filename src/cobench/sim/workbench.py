@@ -91,6 +91,10 @@ class Workbench:
             self.mujoco.mj_step(self.model, self.data)
             if self.weld_assist:
                 self._update_grasps()
+        # mj_step leaves positions (xpos, site_xpos, cameras) as they were before its last
+        # integration: bring them up to the new state, so every reader sees the present.
+        self.mujoco.mj_kinematics(self.model, self.data)
+        self.mujoco.mj_camlight(self.model, self.data)
 
     def reset(self, seed: int | None = None) -> None:
         """Blocks, arms and hand back to the start; reseeds the noise if ``seed`` is given."""

@@ -1,0 +1,69 @@
+"""The point cloud the tracker reads: world-frame points with colours and a time.
+
+``CloudLike`` is what ``HandTracker.update`` accepts: anything with ``xyz``, ``rgb`` and ``t``,
+so the simulator's ``cobench.sim.PointCloud`` (perception does not import the simulator) and
+this package's ``PointCloud`` (made by the fake source and the camera adapters) both fit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+class CloudLike(Protocol):
+    """A registered colour point cloud: ``xyz`` (N, 3) world frame (m), ``rgb`` (N, 3) uint8,
+    ``t`` the capture time (s)."""
+
+    @property
+    def xyz(self) -> NDArray[np.float32]: ...
+
+    @property
+    def rgb(self) -> NDArray[np.uint8]: ...
+
+    @property
+    def t(self) -> float: ...
+
+
+@dataclass(frozen=True, slots=True)
+class PointCloud:
+    """A registered point cloud: ``xyz`` (N, 3) float32 in the world frame (m), ``rgb`` (N, 3)
+    uint8, captured at time ``t`` (s) by camera ``frame``. The same shape as the simulator's."""
+
+    xyz: NDArray[np.float32]
+    rgb: NDArray[np.uint8]
+    t: float
+    frame: str = "camera"
+
+    def __post_init__(self) -> None:
+        check_cloud(self)
+
+    def __len__(self) -> int:
+        return int(self.xyz.shape[0])
+
+
+def check_cloud(cloud: CloudLike) -> tuple[NDArray[np.float32], NDArray[np.uint8], float]:
+    """The cloud's arrays as C-contiguous float32 and uint8, and its time; ``ValueError`` if
+    the shapes disagree or the time is not a finite number."""
+    xyz = np.asarray(cloud.xyz)
+    rgb = np.asarray(cloud.rgb)
+    if xyz.ndim != 2 or xyz.shape[1] != 3:
+        raise ValueError(f"cloud.xyz must have shape (N, 3), got {xyz.shape}")
+    if rgb.shape != xyz.shape:
+        raise ValueError(f"cloud.rgb must have the shape of xyz {xyz.shape}, got {rgb.shape}")
+    if rgb.dtype != np.uint8:
+        raise ValueError(f"cloud.rgb must be uint8 (0-255), got {rgb.dtype}")
+    t = cloud.t
+    if isinstance(t, bool) or not isinstance(t, int | float | np.floating | np.integer):
+        raise ValueError(f"cloud.t must be a number of seconds, got {t!r}")
+    if not math.isfinite(t):
+        raise ValueError(f"cloud.t must be finite, got {t!r}")
+    return (
+        np.ascontiguousarray(xyz, dtype=np.float32),
+        np.ascontiguousarray(rgb),
+        float(t),
+    )

@@ -1,0 +1,144 @@
+"""Messages of the hand tracker and social force nodes, as msgspec Structs (JSON on the bus).
+
+``HandPosition`` is shaped like ROS 2's ``geometry_msgs/msg/PointStamped`` (``header`` with a
+``builtin_interfaces/Time`` stamp and a ``frame_id``, and ``point``), with two more fields:
+``confidence`` (0 when the frame had no detection and the point is the last one seen) and
+``stale`` (no detection for ``stale_after`` s). A recorder can write the first two fields as
+CDR ``PointStamped`` unchanged.
+
+Decoding checks the schema (types, ranges, finite numbers) and raises ``MessageError``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any
+
+import msgspec
+
+from cobench.runtime.codec import MessageError, decode
+from cobench.runtime.names import check_name
+
+HAND_TOPIC = "/hand/position"
+"""Where the hand tracker publishes."""
+
+NANOSECONDS = 1_000_000_000
+
+
+class Time(msgspec.Struct, frozen=True):
+    """``builtin_interfaces/msg/Time``: whole seconds and nanoseconds [0, 1e9)."""
+
+    sec: int
+    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=NANOSECONDS)]
+
+    @classmethod
+    def from_seconds(cls, t: float) -> Time:
+        """The stamp of ``t`` s (rounded to the nanosecond)."""
+        if not math.isfinite(t):
+            raise ValueError(f"a stamp needs a finite time, got {t!r}")
+        sec = math.floor(t)
+        nanosec = round((t - sec) * NANOSECONDS)
+        if nanosec >= NANOSECONDS:
+            sec, nanosec = sec + 1, nanosec - NANOSECONDS
+        return cls(int(sec), int(nanosec))
+
+    def seconds(self) -> float:
+        """The stamp as float seconds."""
+        return self.sec + self.nanosec / NANOSECONDS
+
+
+class Header(msgspec.Struct, frozen=True):
+    """``std_msgs/msg/Header``."""
+
+    stamp: Time
+    frame_id: str = "world"
+
+
+class Point(msgspec.Struct, frozen=True):
+    """``geometry_msgs/msg/Point`` (m)."""
+
+    x: float
+    y: float
+    z: float
+
+
+class HandPosition(msgspec.Struct, frozen=True):
+    """The hand on ``/hand/position``: a ``PointStamped`` with ``confidence`` and ``stale``.
+
+    ``header.stamp`` is the time of the frame the message was made for; ``point`` is the
+    hand's centre in that frame, or, when the frame had no detection, the last one seen
+    (then ``confidence`` is 0, and ``stale`` turns true once the last detection is
+    ``stale_after`` s old).
+    """
+
+    header: Header
+    point: Point
+    confidence: Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+    stale: bool
+
+    @property
+    def t(self) -> float:
+        """The stamp in seconds."""
+        return self.header.stamp.seconds()
+
+    def position(self) -> tuple[float, float, float]:
+        """The point as (x, y, z)."""
+        return (self.point.x, self.point.y, self.point.z)
+
+
+class EllipseMessage(msgspec.Struct, frozen=True):
+    """``cobench.socialforce.Ellipse.to_dict()`` with its types."""
+
+    center: list[float]
+    axes: list[float]
+    rotation: list[list[float]]
+    mean: list[float]
+    latest: list[float]
+    falloff: str = "linear"
+    magnitude: float = 1.0
+
+
+class SocialForceMessage(msgspec.Struct, frozen=True):
+    """An agent's social force on ``/social_force/<agent>`` at time ``t`` (None: no force)."""
+
+    agent: str
+    t: float
+    ellipse: EllipseMessage | None
+
+
+def social_force_topic(agent: str) -> str:
+    """``/social_force/<agent>``; ``ValueError`` if ``agent`` cannot be part of a topic name."""
+    return check_name(f"/social_force/{agent}")
+
+
+def _finite(values: Any, where: str) -> None:
+    if isinstance(values, list):
+        for v in values:
+            _finite(v, where)
+    elif not math.isfinite(values):
+        raise MessageError(f"invalid message: {where} must be finite, got {values!r}")
+
+
+def decode_hand_position(payload: bytes) -> HandPosition:
+    """Parse and check a ``/hand/position`` message (``MessageError`` if bad)."""
+    message = decode(payload, HandPosition)
+    _finite([message.point.x, message.point.y, message.point.z], "point")
+    return message
+
+
+def decode_social_force(payload: bytes) -> SocialForceMessage:
+    """Parse and check a ``/social_force/<agent>`` message (``MessageError`` if bad)."""
+    message = decode(payload, SocialForceMessage)
+    _finite(message.t, "t")
+    e = message.ellipse
+    if e is not None:
+        dims = len(e.center)
+        if not (
+            dims >= 1
+            and len(e.axes) == len(e.mean) == len(e.latest) == dims
+            and len(e.rotation) == dims
+            and all(len(row) == dims for row in e.rotation)
+        ):
+            raise MessageError("invalid message: the ellipse's vectors and rotation disagree")
+        _finite([e.center, e.axes, e.mean, e.latest, *e.rotation, e.magnitude], "ellipse")
+    return message

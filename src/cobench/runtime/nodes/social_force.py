@@ -1,0 +1,137 @@
+"""The social force node (paper §III-B): an agent's hand samples in, its ellipse out.
+
+Subscribes to the agent's hand positions (``/hand/position`` by default) and, for every
+message, publishes ``/social_force/<agent>``: ``{"agent", "t", "ellipse"}`` with the ellipse
+of the samples in the window ending at the message's stamp, or ``null`` when there are too
+few (so the force fades out by itself once the hand is lost). Only fresh detections feed the
+estimator: a stale sample, or a repeat of the last point (confidence 0), does not.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+import numpy as np
+
+from cobench.runtime.bus import Bus
+from cobench.runtime.codec import MessageError, encode
+from cobench.runtime.names import check_name
+from cobench.runtime.nodes.messages import (
+    HAND_TOPIC,
+    EllipseMessage,
+    HandPosition,
+    SocialForceMessage,
+    decode_hand_position,
+    social_force_topic,
+)
+from cobench.socialforce import Ellipse, SocialForceEstimator, SocialForceParams
+
+log = logging.getLogger(__name__)
+
+RESTART_AFTER = 1.0
+"""A stamp this many seconds older than the newest sample means the clock restarted (a new
+simulation): the estimator is cleared. A smaller step back is an out-of-order sample, dropped."""
+
+DEFAULT_PARAMS = SocialForceParams()
+
+
+def ellipse_message(ellipse: Ellipse | None) -> EllipseMessage | None:
+    """The message form of an ellipse (``Ellipse.to_dict()``), or None."""
+    if ellipse is None:
+        return None
+    d = ellipse.to_dict()
+    return EllipseMessage(
+        center=d["center"],
+        axes=d["axes"],
+        rotation=d["rotation"],
+        mean=d["mean"],
+        latest=d["latest"],
+        falloff=d["falloff"],
+        magnitude=float(d["magnitude"]),
+    )
+
+
+class SocialForceNode:
+    """Publishes the social force of ``agent`` from its hand samples.
+
+    Args:
+        bus: the bus to subscribe and publish on.
+        agent: the agent's id; the output topic is ``/social_force/<agent>``.
+        params: the estimator's parameters.
+        dims: 2 for the table plane (x, y of the hand), 3 for space.
+        source: the topic of the agent's hand positions.
+    """
+
+    def __init__(
+        self,
+        bus: Bus,
+        agent: str = "human",
+        params: SocialForceParams = DEFAULT_PARAMS,
+        *,
+        dims: int = 2,
+        source: str = HAND_TOPIC,
+    ) -> None:
+        if dims not in (2, 3):
+            raise ValueError(f"dims must be 2 (the table plane) or 3, got {dims!r}")
+        self.bus = bus
+        self.agent = agent
+        self.topic = social_force_topic(agent)
+        self.source = check_name(source)
+        self.dims = dims
+        self.estimator = SocialForceEstimator(params, dims)
+        self._lock = threading.Lock()
+        self.published = 0
+        """Messages published so far."""
+        self.dropped = 0
+        """Messages dropped as malformed or out of order."""
+        self.last: SocialForceMessage | None = None
+        """The last message published."""
+        self._subscription = bus.subscribe(self.source, self._on_payload)
+
+    def close(self) -> None:
+        """Stop listening."""
+        self._subscription.close()
+
+    def _on_payload(self, payload: bytes) -> None:
+        try:
+            message = decode_hand_position(payload)
+        except MessageError as error:
+            self.dropped += 1
+            log.warning(
+                "social force node (%s) dropped a message on %s: %s", self.agent, self.source, error
+            )
+            return
+        self.on_hand(message)
+
+    def on_hand(self, message: HandPosition) -> SocialForceMessage | None:
+        """Take one hand sample and publish the force; None if the sample was dropped."""
+        with self._lock:
+            t = message.t
+            newest = self.estimator.newest_time
+            if newest is not None and t < newest:
+                if newest - t < RESTART_AFTER:
+                    self.dropped += 1
+                    log.warning(
+                        "social force node (%s) dropped a sample at t=%.6f older "
+                        "than the newest (t=%.6f)",
+                        self.agent,
+                        t,
+                        newest,
+                    )
+                    return None
+                log.info(
+                    "social force node (%s): time went back %.3f s, restarting",
+                    self.agent,
+                    newest - t,
+                )
+                self.estimator.clear()
+            if not message.stale and message.confidence > 0:
+                position = np.array(message.position()[: self.dims], dtype=np.float64)
+                self.estimator.add(t, position)
+            ellipse = self.estimator.ellipse(t) if self.estimator.newest_time is not None else None
+            out = SocialForceMessage(agent=self.agent, t=t, ellipse=ellipse_message(ellipse))
+            self.bus.publish(self.topic, encode(out), lossy=True)
+            self.published += 1
+            self.last = out
+            return out
