@@ -21,7 +21,8 @@ def test_fake_passes() -> None:
     fake = FakeArmController()
     passed = check_controller(fake, fake.advance)
     assert "rejects invalid commands without moving" in passed
-    assert len(passed) == 8
+    assert len(passed) == 9
+    assert "a moving gripper is_moving(), and stop() halts it" in passed
     assert not fake.is_moving()
 
 
@@ -114,6 +115,22 @@ class StuckGripper(FakeArmController):
         self._gripper_target = self._gripper
 
 
+class GripperNotMoving(FakeArmController):
+    """Reports rest while only the fingers travel (the joints are still)."""
+
+    def is_moving(self) -> bool:
+        return self.time < self._start + self._duration
+
+
+class FingersIgnoreStop(FakeArmController):
+    """stop() halts the joints but lets the fingers go on closing."""
+
+    def stop(self) -> None:
+        target = self._gripper_target
+        super().stop()
+        self._gripper_target = target
+
+
 class BadShape(FakeArmController):
     def joint_positions(self) -> FloatArray:
         return super().joint_positions()[:4]
@@ -139,6 +156,8 @@ class LateStart(FakeArmController):
         (Sags, "joint_2 settled"),
         (WrongTcp, "forward kinematics"),
         (StuckGripper, "gripper\\(\\) ="),
+        (GripperNotMoving, "while the fingers travel"),
+        (FingersIgnoreStop, "fingers moved .* after stop"),
         (BadShape, "joint_positions\\(\\) must be"),
         (LateStart, "is_moving\\(\\) was False"),
     ],

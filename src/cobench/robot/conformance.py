@@ -183,6 +183,35 @@ class _Run:
             self.state(check)
 
 
+def _check_gripper_motion(run: _Run, arm: ArmSpec) -> None:
+    """While the fingers travel ``is_moving()`` is True; ``stop()`` leaves them where they are."""
+    check = "gripper motion"
+    controller, limits = run.c, run.lim
+    controller.command_gripper(arm.finger_max)
+    run.gripper_to(check, arm.finger_max)
+    controller.command_gripper(0.0)
+    run.advance(limits.dt)
+    if abs(controller.gripper()) > limits.gripper_tolerance and not controller.is_moving():
+        raise _fail(
+            check,
+            f"is_moving() is False while the fingers travel (at {controller.gripper():.4f} m, "
+            "commanded 0 m)",
+        )
+    stroke = arm.finger_max / arm.finger_velocity
+    for _ in range(max(0, round(stroke / 3 / limits.dt) - 1)):
+        run.advance(limits.dt)
+    controller.stop()
+    halted = controller.gripper()
+    if halted <= limits.gripper_tolerance:
+        return  # the fingers closed faster than the spec's speed: nothing left to stop
+    run.settle(check)
+    if abs(controller.gripper() - halted) > limits.gripper_tolerance:
+        raise _fail(
+            check,
+            f"the fingers moved from {halted:.4f} m to {controller.gripper():.4f} m after stop()",
+        )
+
+
 def _bad_joint_commands(arm: ArmSpec, home: FloatArray) -> list[tuple[str, npt.ArrayLike, float]]:
     bad: list[tuple[str, npt.ArrayLike, float]] = [
         ("too few joints", home[:-1], 1.0),
@@ -328,6 +357,9 @@ def check_controller(
     run.gripper_to("close gripper", 0.0)
     run.gripper_to("half-open gripper", arm.finger_max / 2)
     passed.append("gripper reaches commanded widths")
+
+    _check_gripper_motion(run, arm)
+    passed.append("a moving gripper is_moving(), and stop() halts it")
 
     _check_fk(run, base)
     passed.append("end_effector_position matches forward kinematics")
