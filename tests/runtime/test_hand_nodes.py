@@ -334,3 +334,18 @@ def test_frames_to_social_force_over_zenoh_on_loopback() -> None:
 def test_decode_rejects_an_oversized_payload() -> None:
     with pytest.raises(MessageError, match="exceeds"):
         decode(b" " * 100, HandPosition, max_bytes=10)
+
+
+def test_a_frame_that_is_not_a_cloud_is_dropped_and_the_node_goes_on() -> None:
+    from cobench.perception import HandTracker
+    from cobench.runtime import InProcessBus
+    from cobench.runtime.nodes import HandTrackerNode
+
+    class NoTime:
+        xyz = np.zeros((0, 3), np.float32)
+        rgb = np.zeros((0, 3), np.uint8)
+
+    node = HandTrackerNode(InProcessBus(), HandTracker(), frame_source=lambda: None)
+    assert node.on_cloud(None) is None  # type: ignore[arg-type]
+    assert node.on_cloud(NoTime()) is None  # type: ignore[arg-type]
+    assert node.dropped == 2

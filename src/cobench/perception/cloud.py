@@ -48,9 +48,18 @@ class PointCloud:
 
 def check_cloud(cloud: CloudLike) -> tuple[NDArray[np.float32], NDArray[np.uint8], float]:
     """The cloud's arrays as C-contiguous float32 and uint8, and its time; ``ValueError`` if
-    the shapes disagree or the time is not a finite number."""
-    xyz = np.asarray(cloud.xyz)
-    rgb = np.asarray(cloud.rgb)
+    the shapes disagree, the time is not a finite number, or it is not a cloud at all."""
+    missing = [name for name in ("xyz", "rgb", "t") if not hasattr(cloud, name)]
+    if missing:
+        raise ValueError(
+            f"expected a point cloud with .xyz, .rgb and .t, got {type(cloud).__name__} "
+            f"without {missing}"
+        )
+    try:
+        xyz = np.asarray(cloud.xyz)
+        rgb = np.asarray(cloud.rgb)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f"cloud.xyz and cloud.rgb must be arrays: {error}") from None
     if xyz.ndim != 2 or xyz.shape[1] != 3:
         raise ValueError(f"cloud.xyz must have shape (N, 3), got {xyz.shape}")
     if rgb.shape != xyz.shape:

@@ -95,7 +95,8 @@ class ConstantVelocityFilter:
         if dt < 0:
             raise ValueError(f"measurement at t={t!r} precedes the last one (t={self._t!r})")
         pp, pv, vv = self._cov
-        # Predict: F = [[1, dt], [0, 1]], Q from white acceleration of density q.
+        # Predict: F = [[1, dt], [0, 1]]; Q is the discrete (piecewise-constant) white
+        # acceleration model, variance q = acceleration_std² per step.
         q = self.q
         pp = pp + 2 * dt * pv + dt * dt * vv + q * dt**4 / 4
         pv = pv + dt * vv + q * dt**3 / 2

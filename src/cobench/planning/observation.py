@@ -161,6 +161,16 @@ class Observation:
         for flag in ("executing", "halted"):
             if not isinstance(getattr(self, flag), bool):
                 raise ObservationError(f"{flag} must be a bool, got {getattr(self, flag)!r}")
+        mine = [r.id for r in tree.roles if not r.done and self.agent in r.owners]
+        if len(mine) > 1:
+            raise ObservationError(
+                f"agent {self.agent!r} holds several roles in the snapshot ({mine}); an agent "
+                "holds one role at a time"
+            )
+        if mine and self.role != mine[0]:
+            raise ObservationError(
+                f"agent {self.agent!r} holds {mine[0]!r} in the snapshot; pass role={mine[0]!r}"
+            )
         if self.role is None:
             if self.executing or self.halted:
                 raise ObservationError(

@@ -97,6 +97,8 @@ def student(observation: Observation, params: PlannerParams) -> Decision:
         reason = "no role to take: every role is done or held by another agent"
         return _decision(observation, mode, params, scores, Action.WAIT, reason)
     best, ties = most_desirable(observation, list(scores.values()))
+    if held is not None and held in scores and scores[held].score == best.score:
+        best, ties = scores[held], 1  # a tie never pulls the student off its own role
     cue = f"the strongest cue is role {best.role!r} with force {best.score:.3f}{_tie_note(ties)}"
     if best.score < params.min_force:
         reason = f"{cue}, below min_force {params.min_force:.3f}; waiting for guidance"

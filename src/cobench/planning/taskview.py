@@ -240,4 +240,10 @@ def _read_role(
             continue
         children = [_check_node(child, i, node.id) for i, child in enumerate(node.children)]
         stack.extend((child, required) for child in reversed(children))
-    return RoleView(role_id, top.status, tuple(leaves), frozenset(owners))
+    view = RoleView(role_id, top.status, tuple(leaves), frozenset(owners))
+    if not view.done and leaves and all(leaf.status is Status.DONE for leaf in leaves):
+        raise _fail(
+            f"role {role_id!r} is {top.status} but all its skills are done; the task tree "
+            "manager completes a composite with its last child"
+        )
+    return view
