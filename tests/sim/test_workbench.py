@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from cobench.experiments.scripted_build import build
+from cobench.experiments.scripted_build import build, raised
 from cobench.robot.conformance import check_controller
 from cobench.robot.kinematics import tcp_position
 from cobench.robot.youbot import YOUBOT_ARM
@@ -28,11 +28,6 @@ PUSH_BLUE = {
 def still() -> Workbench:
     """A workbench nobody moves (for read-only checks)."""
     return Workbench(seed=0)
-
-
-def up(point: np.ndarray, dz: float) -> np.ndarray:
-    """``point`` raised by ``dz`` m."""
-    return np.asarray(point) + np.array([0.0, 0.0, dz])
 
 
 def play(bench: Workbench, script: dict, seed: int = 1, limit: float = 30.0) -> SimulatedHuman:
@@ -89,7 +84,7 @@ def test_an_arm_follows_its_commanded_trajectory() -> None:
     worst = 0.0
     while arm.is_moving() and bench.time < 10:
         bench.step(0.01)
-        worst = max(worst, float(np.max(np.abs(arm.joint_positions() - arm._setpoint(bench.time)))))
+        worst = max(worst, float(np.max(np.abs(arm.joint_positions() - arm.setpoint(bench.time)))))
     assert worst < 0.02, f"tracking error {worst:.4f} rad"
     assert np.max(np.abs(arm.joint_positions() - target)) < 2e-3
     assert bench.time >= 2.0
@@ -105,7 +100,7 @@ def test_every_block_and_the_join_site_is_within_reach_and_the_middle_of_both() 
         reachable = [
             arm
             for arm in layout.ARM_NAMES
-            if reach.solve_world(bench, arm, up(point, 0.03)).converged
+            if reach.solve_world(bench, arm, raised(point, 0.03)).converged
         ]
         assert reachable, f"no arm reaches {name}"
     middle = np.array([0.0, 0.05, 0.06])

@@ -90,7 +90,7 @@ class SimArmController:
     def command_joints(self, q: Any, duration: float) -> None:
         """Move to ``q`` in ``duration`` s (stretched if the velocity limits need longer)."""
         target, duration = validate_joint_command(q, duration, self.arm)
-        start = self._setpoint(self.bench.time)
+        start = self.setpoint(self.bench.time)
         limits = np.asarray(self.arm.velocity) * SPEED_MARGIN
         least = float(np.max(np.abs(target - start) * PEAK_SPEED_RATIO / limits))
         self._trajectory = (self.bench.time, start, target, max(duration, least))
@@ -161,7 +161,8 @@ class SimArmController:
         delta = target - start
         return start + s * delta, ds * delta
 
-    def _setpoint(self, t: float) -> FloatArray:
+    def setpoint(self, t: float) -> FloatArray:
+        """Where the trajectory wants the joints at time ``t`` (what the arm tracks)."""
         return self._reference(t)[0]
 
     def apply_control(self, t: float) -> None:

@@ -8,12 +8,14 @@ play the motion on the simulator. Scripted tests, experiments and the skill exec
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cobench.robot.ik import IKResult, solve_ik
 from cobench.robot.kinematics import tcp_pose
+from cobench.robot.youbot import YOUBOT_ARM
 from cobench.sim import layout
 from cobench.sim.workbench import Workbench
 
@@ -53,10 +55,15 @@ def solve_world(
     result = solve_ik(to_base(arm, point), start, direction)
     if fingers_across is None:
         return result
-    return _turn_fingers(result, rotation.T @ np.asarray(fingers_across, dtype=float))
+    return turn_fingers(result, rotation.T @ np.asarray(fingers_across, dtype=float))
 
 
-def _turn_fingers(result: IKResult, across: FloatArray) -> IKResult:
+def turn_fingers(result: IKResult, across: FloatArray) -> IKResult:
+    """``result`` with joint 5 turned so the fingers close along ``across`` (base frame).
+
+    Joint 5 spins the gripper about its axis without moving the TCP. Unchanged if ``across``
+    is along the gripper axis or no turn fits joint 5's range.
+    """
     q = result.q.copy()
     pose = tcp_pose(q)
     axis, fingers = pose[:3, 2], pose[:3, 1]
@@ -65,24 +72,15 @@ def _turn_fingers(result: IKResult, across: FloatArray) -> IKResult:
         return result
     wanted /= np.linalg.norm(wanted)
     angle = math.atan2(float(np.cross(fingers, wanted) @ axis), float(fingers @ wanted))
-    lower, upper = layout_limits_j5()
+    joint = YOUBOT_ARM.joints[4]
+    lower, upper = joint.lower, joint.upper
     for candidate in (angle, angle - math.pi, angle + math.pi):  # fingers are symmetric
         # joint 5 turns about -z of its frame, so a positive angle about the axis is -q5.
         q5 = q[4] - candidate
         if lower <= q5 <= upper:
             q[4] = q5
-            return IKResult(
-                q, result.position_error, result.converged, result.iterations, result.approach_error
-            )
+            return replace(result, q=q)
     return result
-
-
-def layout_limits_j5() -> tuple[float, float]:
-    """Joint 5's range (rad)."""
-    from cobench.robot.youbot import YOUBOT_ARM
-
-    joint = YOUBOT_ARM.joints[4]
-    return joint.lower, joint.upper
 
 
 MOVE_TIMEOUT = 5.0

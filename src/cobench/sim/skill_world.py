@@ -48,6 +48,6 @@ def world_solver(
         result = solve_ik(reach.to_base(arm, point), q_seed, taught[:3, 2], tolerance=tolerance)
         if not result.converged:
             return None
-        return reach._turn_fingers(result, taught[:3, 1]).q
+        return reach.turn_fingers(result, taught[:3, 1]).q
 
     return solve

@@ -19,11 +19,6 @@ from cobench.sim.world import build_model, weld_name
 
 FloatArray = NDArray[np.float64]
 
-HAND_BOUNDS = layout.HAND_BOUNDS
-
-GRASP_CONTACT_FINGERS = 2
-"""A gripper holds a block when this many of its fingers touch it and it is closing."""
-
 
 class Workbench:
     """The MuJoCo workbench.
@@ -143,12 +138,9 @@ class Workbench:
         p = np.asarray(position, dtype=np.float64)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"hand position must be a finite (x, y, z), got {position!r}")
-        for k, (lo, hi) in enumerate(HAND_BOUNDS):
-            if not lo <= p[k] <= hi:
-                raise ValueError(
-                    f"hand position {p.tolist()} is outside the workspace: "
-                    f"{'xyz'[k]} must be in [{lo:.3f}, {hi:.3f}] m"
-                )
+        problem = layout.within_hand_bounds(tuple(p.tolist()))
+        if problem is not None:
+            raise ValueError(f"hand position {p.tolist()} is outside the workspace: {problem}")
         self.data.mocap_pos[self._hand_mocap] = p
 
     def hand_position(self) -> FloatArray:
@@ -218,11 +210,8 @@ class Workbench:
             raise ValueError(f"{holder} already holds {self._held[holder]}; release it first")
         if block in self._held.values():
             raise ValueError(f"{block} is already held")
-        body = "hand" if holder == "hand" else f"{self.arm(holder).name}_link_5"
         self._body(block)
-        eq = self.mujoco.mj_name2id(
-            self.model, self.mujoco.mjtObj.mjOBJ_EQUALITY, weld_name(body, block)
-        )
+        body, eq = self._weld(holder, block)
         self._set_relative_pose(eq, body, block)
         self.data.eq_active[eq] = 1
         self._held[holder] = block
@@ -232,11 +221,15 @@ class Workbench:
         block = self._held.pop(holder, None)
         if block is None:
             return
-        body = "hand" if holder == "hand" else f"{holder}_link_5"
+        self.data.eq_active[self._weld(holder, block)[1]] = 0
+
+    def _weld(self, holder: str, block: str) -> tuple[str, int]:
+        """The body that holds for ``holder`` and the id of its weld to ``block``."""
+        body = "hand" if holder == "hand" else f"{self.arm(holder).name}_link_5"
         eq = self.mujoco.mj_name2id(
             self.model, self.mujoco.mjtObj.mjOBJ_EQUALITY, weld_name(body, block)
         )
-        self.data.eq_active[eq] = 0
+        return body, int(eq)
 
     def _set_relative_pose(self, eq: int, holder: str, block: str) -> None:
         mujoco = self.mujoco

@@ -40,16 +40,7 @@ def ellipse_message(ellipse: Ellipse | None) -> EllipseMessage | None:
     """The message form of an ellipse (``Ellipse.to_dict()``), or None."""
     if ellipse is None:
         return None
-    d = ellipse.to_dict()
-    return EllipseMessage(
-        center=d["center"],
-        axes=d["axes"],
-        rotation=d["rotation"],
-        mean=d["mean"],
-        latest=d["latest"],
-        falloff=d["falloff"],
-        magnitude=float(d["magnitude"]),
-    )
+    return EllipseMessage(**ellipse.to_dict())
 
 
 class SocialForceNode:
