@@ -139,3 +139,38 @@ def test_other_agents_force_excludes_the_deciding_agent() -> None:
     values = np.asarray(force(np.array([[0.09, 0.0], [1.09, 0.0]])))
     assert values[0] == 0.0
     assert values[1] > 0.9
+
+
+def test_a_node_s_own_keyframes_take_precedence_over_its_skill_s() -> None:
+    """Two nodes may run one skill on different arms (the construction task's two rests):
+    positions keyed by node id score that node, the skill's entry scores the others."""
+    definition = parse_definition(
+        {
+            "name": "two_rests",
+            "root": {
+                "id": "all",
+                "kind": "parallel",
+                "children": [
+                    {
+                        "id": "left",
+                        "kind": "sequence",
+                        "children": [{"id": "rest_left", "kind": "skill", "skill": "rest"}],
+                    },
+                    {
+                        "id": "right",
+                        "kind": "sequence",
+                        "children": [{"id": "rest_right", "kind": "skill", "skill": "rest"}],
+                    },
+                ],
+            },
+        }
+    )
+    tree = TaskTree(definition)
+
+    def near_right(points: np.ndarray) -> np.ndarray:
+        return np.where(np.asarray(points)[:, 0] > 0.5, 0.8, 0.0)
+
+    keyframes = {"rest": [[0.0, 0.0]], "rest_right": [[1.0, 0.0]]}
+    scores = RolePlanner("student").decide(observe(tree, near_right, keyframes=keyframes)).scores
+    assert scores["right"].score == 0.8
+    assert scores["left"].score == 0.0

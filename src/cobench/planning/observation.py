@@ -86,9 +86,12 @@ class Observation:
         snapshot: the task tree snapshot (:meth:`cobench.tasks.TaskTree.snapshot`); read
             once, here, so later changes to the dict do not reach the planner.
         force: the other agents' combined social force (see :func:`other_agents_force`).
-        keyframes: skill name -> end-effector positions of its keyframes, (K, d), in path
-            order (the last one is the goal). Every name must be a skill of the task; a skill
-            that is missing or has no positions is scored 0. All positions share one ``d``.
+        keyframes: skill name or skill node id -> end-effector positions of its keyframes,
+            (K, d), in path order (the last one is the goal). Every key must be a skill or a
+            skill node of the task; a node's own entry takes precedence over its skill's (two
+            nodes may run one skill on different arms, as the construction task's rests do).
+            A node with neither, or with no positions, is scored 0. All positions share one
+            ``d``.
         role: the role (root child) this agent holds, or ``None``. It must be a role of the
             task, not done, and not owned by another agent.
         executing: whether this agent is executing a skill of ``role``.
@@ -143,11 +146,13 @@ class Observation:
                 f"got {type(self.keyframes).__name__}"
             )
         known = tree.skill_names
-        unknown = sorted(str(name) for name in self.keyframes if name not in known)
+        unknown = sorted(
+            str(name) for name in self.keyframes if name not in known and name not in tree.leaves
+        )
         if unknown:
             raise ObservationError(
                 f"keyframes name unknown skill(s) {unknown}: task {tree.task!r} runs the skills "
-                f"{sorted(known)}"
+                f"{sorted(known)} at the nodes {sorted(tree.leaves)}"
             )
         positions = {name: _positions(name, raw) for name, raw in self.keyframes.items()}
         dims = {array.shape[1] for array in positions.values() if array.shape[0]}

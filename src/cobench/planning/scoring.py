@@ -65,9 +65,11 @@ def sample_force(observation: Observation, points: FloatArray) -> FloatArray:
 
 
 def _layout(observation: Observation, leaves: Sequence[SkillLeaf]) -> list[FloatArray]:
-    """The keyframe positions of each leaf (empty (0, 0) arrays for skills without any)."""
+    """The keyframe positions of each leaf: its node's entry, else its skill's (empty (0, 0)
+    arrays for leaves without any)."""
     empty = np.empty((0, 0))
-    return [observation.positions.get(leaf.skill, empty) for leaf in leaves]
+    positions = observation.positions
+    return [positions.get(leaf.id, positions.get(leaf.skill, empty)) for leaf in leaves]
 
 
 def _forces(observation: Observation, blocks: Sequence[FloatArray]) -> list[FloatArray]:

@@ -27,7 +27,7 @@ from cobench.tasks.errors import (
 )
 from cobench.tasks.model import Change, Kind, NodeSpec, NodeState, Op, Status
 from cobench.tasks.parsing import load_definition, parse_definition, parse_text
-from cobench.tasks.snapshot import state_problems
+from cobench.tasks.snapshot import snapshot_node, state_problems
 from cobench.tasks.tree import TaskTree
 
 __all__ = [
@@ -54,5 +54,6 @@ __all__ = [
     "parse_definition",
     "parse_text",
     "shipped_tasks",
+    "snapshot_node",
     "state_problems",
 ]

@@ -157,3 +157,16 @@ def state_problems(definition: TaskDefinition, state: TreeState) -> list[str]:
             if missing:
                 problems.append(f"{node_id!r} is {st.value} before its preconditions {missing}")
     return problems
+
+
+def snapshot_node(snapshot: Mapping[str, Any], node_id: str) -> Mapping[str, Any]:
+    """The entry of node ``node_id`` in a snapshot (``{"version", "task", "root"}``);
+    ``KeyError`` if the snapshot has no such node."""
+    stack = [snapshot["root"]]
+    while stack:
+        node = stack.pop()
+        if node["id"] == node_id:
+            found: Mapping[str, Any] = node
+            return found
+        stack.extend(node.get("children", ()))
+    raise KeyError(f"the snapshot has no node {node_id!r}")
