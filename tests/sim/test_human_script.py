@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from cobench.sim.human import Action, HumanScript, ScriptError
+from cobench.sim.human import Action, HumanScript, ScriptError, SimulatedHuman
+from cobench.sim.workbench import Workbench
 
 SCRIPT = {
     "name": "push then point",
@@ -46,7 +48,7 @@ def test_a_script_reads_from_yaml_and_json_alike(tmp_path: Path) -> None:
         ({"action": "pick", "duration": 1.0}, "block must be one of"),
         ({"action": "pause", "duration": 0}, "duration must be > 0"),
         ({"action": "pause", "duration": 1, "speed": 2}, "unknown field"),
-        ({"action": "place", "to": [0, float("nan")]}, "to must be 2 finite"),
+        ({"action": "place", "to": [0, float("nan")]}, "to must be 2 or 3 finite"),
         ({"duration": 1.0}, "must be a mapping with 'action'"),
     ],
 )
@@ -70,3 +72,33 @@ def test_empty_scripts_and_bad_files_are_refused(tmp_path: Path) -> None:
         HumanScript.from_file(bad)
     with pytest.raises(ScriptError, match="duration"):
         Action("pause", duration=-1.0)
+
+
+def test_a_gesture_sweeps_back_and_forth_through_its_target() -> None:
+    """``gesture`` sweeps the hand back and forth through its target, along the line from the
+    hand."""
+    from cobench.sim.human import GESTURE_AMPLITUDE
+
+    bench = Workbench(seed=0)
+    target = (0.2, 0.0, 0.2)
+    script = HumanScript.from_dict(
+        {
+            "actions": [
+                {"action": "reach", "target": [0.2, -0.05, 0.2], "duration": 1.0},
+                {"action": "gesture", "target": list(target), "duration": 1.4},
+            ],
+            "target_noise": 0.0,
+        }
+    )
+    human = SimulatedHuman(bench, script, np.random.default_rng(0))
+    ys = []
+    while not human.finished:
+        bench.step(0.01)
+        human.update()
+        if bench.time > 1.0:
+            ys.append(bench.hand_position()[1])
+    assert max(ys) == pytest.approx(GESTURE_AMPLITUDE, abs=0.005)
+    assert min(ys) == pytest.approx(-GESTURE_AMPLITUDE, abs=0.005)
+    assert bench.hand_position()[0] == pytest.approx(0.2, abs=1e-6), "along the line only"
+    with pytest.raises(ScriptError, match="target must be 2 or 3"):
+        HumanScript.from_dict({"actions": [{"action": "gesture", "target": [0.1]}]})

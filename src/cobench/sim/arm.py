@@ -105,12 +105,17 @@ class SimArmController:
         self._trajectory = (self.bench.time, q, q, 0.0)
         self._gripper_target = self._finger_setpoint = self.gripper()
 
-    def is_moving(self) -> bool:
-        """Whether a trajectory is playing or the arm has not yet settled."""
+    def is_commanded(self) -> bool:
+        """Whether a commanded motion is under way: a trajectory playing or the fingers
+        travelling (an arm pushed by something else is moving, not commanded)."""
         t0, _, _, duration = self._trajectory
         if self.bench.time < t0 + duration:
             return True
-        if self._finger_setpoint != self._gripper_target:  # the fingers are still travelling
+        return self._finger_setpoint != self._gripper_target
+
+    def is_moving(self) -> bool:
+        """Whether a trajectory is playing or the arm has not yet settled."""
+        if self.is_commanded():
             return True
         if np.any(np.abs(self.bench.data.qvel[self._finger_qvel]) > FINGER_SETTLED_SPEED):
             return True

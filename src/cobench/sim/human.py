@@ -1,6 +1,6 @@
 """The simulated human: a script of timed actions that drives the gloved hand.
 
-A script is data, a list of actions (reach, pause, point, push, pick, place), readable from
+A script is data, a list of actions (reach, pause, point, gesture, push, pick, place), readable from
 a YAML or JSON scenario file. ``SimulatedHuman`` plays it on a ``Workbench``: minimum-jerk
 reaches between targets it resolves when each action starts (so a push goes to where the
 block is now), with seeded noise on timing and targets. Picking welds the block to the hand;
@@ -26,13 +26,19 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-ACTIONS = ("reach", "pause", "point", "push", "pick", "place")
+ACTIONS = ("reach", "pause", "point", "gesture", "push", "pick", "place")
 
 POINT_HEIGHT = 0.14
 """A pointing hand hovers this high above its target (m)."""
 
 CARRY_HEIGHT = 0.12
 """A carried block travels this high above the table (m)."""
+
+GESTURE_AMPLITUDE = 0.05
+"""A gesture sweeps the hand this far (m) either side of its target."""
+
+GESTURE_STROKE = 0.35
+"""Seconds per sweep of a gesture (one way)."""
 
 
 class ScriptError(ValueError):
@@ -45,11 +51,15 @@ class Action:
 
     Attributes:
         kind: reach (go to ``target``), pause (stay), point (hover over ``target``),
-            push (``block`` to ``to``), pick (``block``), place (the carried block at ``to``).
+            gesture (sweep back and forth through ``target`` along the line from where the
+            hand is: "there!"), push (``block`` to ``to``), pick (``block``), place (the
+            carried block at ``to``).
         duration: seconds the action takes.
-        target: (x, y, z) for reach, (x, y) for point.
+        target: (x, y, z) for reach, (x, y) for point, (x, y) or (x, y, z) for gesture (z:
+            the hand's height, ``POINT_HEIGHT`` by default).
         block: for push and pick.
-        to: (x, y) destination of a push or a place.
+        to: (x, y) destination of a push or a place; a place may add the height (m) of the
+            surface it puts the block on, (x, y, z): 0, the table, by default.
         label: free text, shown in logs and events.
     """
 
@@ -72,13 +82,28 @@ class Action:
             "reach": ("target", 3),
             "point": ("target", 2),
             "push": ("to", 2),
-            "place": ("to", 2),
         }
         if self.kind in needs:
             name, size = needs[self.kind]
             value = getattr(self, name)
             if value is None or len(value) != size or not all(math.isfinite(v) for v in value):
                 raise ScriptError(f"{where}: {name} must be {size} finite numbers, got {value!r}")
+        if self.kind == "place":
+            value = self.to
+            if (
+                value is None
+                or len(value) not in (2, 3)
+                or not all(math.isfinite(v) for v in value)
+            ):
+                raise ScriptError(f"{where}: to must be 2 or 3 finite numbers, got {value!r}")
+        if self.kind == "gesture":
+            value = self.target
+            if (
+                value is None
+                or len(value) not in (2, 3)
+                or not all(math.isfinite(v) for v in value)
+            ):
+                raise ScriptError(f"{where}: target must be 2 or 3 finite numbers, got {value!r}")
         for name in ("target", "to"):
             value = getattr(self, name)
             problem = None if value is None else layout.within_hand_bounds(value)
@@ -239,6 +264,9 @@ class SimulatedHuman:
             assert action.target is not None
             x, y = action.target
             return [self._jitter(np.array([x, y, POINT_HEIGHT]))]
+        if action.kind == "gesture":
+            assert action.target is not None
+            return self._gesture_path(action, here)
         if action.kind == "pick":
             assert action.block is not None
             block = bench.block_position(action.block)
@@ -256,14 +284,29 @@ class SimulatedHuman:
             assert action.to is not None
             held = bench.held().get("hand")
             height = layout.block(held).half_size[2] if held else 0.0
-            x, y = action.to
-            lift = np.array([here[0], here[1], max(here[2], CARRY_HEIGHT)])
-            above = np.array([x, y, CARRY_HEIGHT])
-            down = np.array([x, y, 2 * height + glove_half + 0.002])
+            x, y = action.to[:2]
+            surface = action.to[2] if len(action.to) == 3 else 0.0
+            lift = np.array([here[0], here[1], max(here[2], CARRY_HEIGHT + surface)])
+            above = np.array([x, y, CARRY_HEIGHT + surface])
+            down = np.array([x, y, surface + 2 * height + glove_half + 0.002])
             return [lift, above, down]
         assert action.block is not None
         assert action.to is not None
         return self._push_path(action.block, np.array(action.to, dtype=float))
+
+    def _gesture_path(self, action: Action, here: FloatArray) -> list[FloatArray]:
+        """Sweeps through the (jittered) target along the line from the hand to it."""
+        assert action.target is not None
+        height = action.target[2] if len(action.target) == 3 else POINT_HEIGHT
+        centre = self._jitter(np.array([action.target[0], action.target[1], height]))
+        direction = centre[:2] - here[:2]
+        length = float(np.linalg.norm(direction))
+        unit = direction / length if length > 1e-3 else np.array([0.0, 1.0])
+        sweep = np.array([*(unit * GESTURE_AMPLITUDE), 0.0])
+        strokes = max(2, round(action.duration / GESTURE_STROKE))
+        low, high = np.array(layout.HAND_BOUNDS).T
+        ends = [centre + sweep if k % 2 == 0 else centre - sweep for k in range(strokes)]
+        return [np.asarray(np.clip(end, low, high)) for end in ends]
 
     def _push_path(self, block_name: str, goal_xy: FloatArray) -> list[FloatArray]:
         """Behind the block, down, then through to where the block should end up."""
