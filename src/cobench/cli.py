@@ -95,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.skills.commands import add_commands as add_skill_commands
 
     add_skill_commands(commands)
+    from cobench.experiments.scenarios.commands import add_parser as add_run
+
+    add_run(commands)
+    from cobench.experiments.experiment_cli import add_parser as add_experiment
+
+    add_experiment(commands)
     return parser
 
 

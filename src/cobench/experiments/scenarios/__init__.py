@@ -1,0 +1,32 @@
+"""The paper's figures as scenarios on the simulated workbench (issue 7).
+
+``run_scenario(ScenarioConfig("fig5", seed=3))`` plays one episode: the simulated workbench,
+the task tree manager on an in-process bus, a reactive scripted human, and the robot's
+cooperative executive with the planner in the scenario's mode. It returns a
+:class:`ScenarioResult` whose ``to_dict()`` is what ``cobench run fig5 --seed 3 --json``
+prints.
+"""
+
+from cobench.experiments.scenarios.config import (
+    CONFLICT_DISTANCE,
+    MODE_SCENARIOS,
+    SCENARIOS,
+    EpisodeMetrics,
+    Policy,
+    ScenarioConfig,
+    ScenarioResult,
+    Variation,
+)
+from cobench.experiments.scenarios.runner import run_scenario
+
+__all__ = [
+    "CONFLICT_DISTANCE",
+    "MODE_SCENARIOS",
+    "SCENARIOS",
+    "EpisodeMetrics",
+    "Policy",
+    "ScenarioConfig",
+    "ScenarioResult",
+    "Variation",
+    "run_scenario",
+]

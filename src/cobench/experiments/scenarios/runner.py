@@ -1,0 +1,377 @@
+"""One scenario episode on the simulated workbench: :func:`run_scenario`.
+
+Everything runs in this process and in simulated time, so an episode is deterministic: the
+workbench (MuJoCo), the task tree manager (its SQLite file in a temporary folder) on an
+in-process bus with a client for each agent, the scripted human, the human's social force
+estimated from hand samples at the Kinect's 30 Hz, and the robot's cooperative executive
+deciding at 20 Hz and controlling both arms at 100 Hz.
+
+The hand samples are the simulator's hand position with the tracker's typical error added
+(``HAND_NOISE``); the tracker itself (``cobench.perception``) is measured on rendered point
+clouds by ``cobench eval tracker``, and rendering every frame would make experiments ten
+times slower.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cobench.experiments.scenarios.config import (
+    CONFLICT_DISTANCE,
+    EpisodeMetrics,
+    Policy,
+    ScenarioConfig,
+    ScenarioResult,
+)
+from cobench.experiments.scenarios.humans import (
+    FIG4_LESSONS,
+    FIG6_LESSONS,
+    HUMAN,
+    Instructor,
+    Partner,
+    ScriptedHuman,
+    Student,
+)
+from cobench.planning import Mode, RolePlanner, other_agents_force, read_task_view
+from cobench.runtime.bus import InProcessBus
+from cobench.runtime.executive import (
+    ArmReading,
+    CooperativeExecutive,
+    ExecutiveParams,
+    NodePlan,
+    Senses,
+    keyframe_positions,
+    plan_nodes,
+    zero_force,
+)
+from cobench.runtime.tasktree.client import TaskTreeClient
+from cobench.runtime.tasktree.manager import TaskTreeManager
+from cobench.runtime.tasktree.store import TaskStore
+from cobench.sim import layout, predicates
+from cobench.sim.separation import ProximitySensor
+from cobench.sim.skill_world import BenchWorld, world_solver
+from cobench.sim.workbench import Workbench
+from cobench.skills.features import retarget
+from cobench.skills.library import shipped_library
+from cobench.socialforce import SocialForceField, SocialForceParams
+from cobench.tasks import Status, TaskTree, load_task_definition, snapshot_node
+
+ROBOT = "robot"
+"""The robot's agent id."""
+
+TASK = "construction"
+
+TICK = 0.01
+"""Control period (s)."""
+
+HAND_PERIOD = 1.0 / 30.0
+"""Hand samples arrive at the Kinect's frame rate."""
+
+HAND_NOISE = 0.004
+"""Standard deviation (m) of the hand samples' error (the tracker's median is 0.4 cm)."""
+
+INTRUSION_RADIUS = 0.08
+"""The hand within this distance (m, table plane) of a keyframe of the skill the robot is
+executing is inside that skill's region."""
+
+INTRUSION_MEMORY = 1.0
+"""Seconds after the robot stops executing a skill during which its region still counts."""
+
+ROBOT_START = {"fig4": 0.0, "fig5": 1.0, "fig6": 0.0}
+"""When the robot's executive starts (s): in fig5 the partner is already at the table."""
+
+
+def _goal_check(bench: Workbench) -> Callable[[str], bool | None]:
+    checks: dict[str, Callable[[predicates.WorldState], bool]] = {
+        "locate_blue": lambda s: predicates.block_reached(s, "right_arm", "blue_block", 0.09),
+        "push_blue": predicates.bases_joined,
+        "pickup_red": lambda s: predicates.block_lifted(s, "red_block"),
+        "place_red": predicates.red_on_top,
+    }
+
+    def confirm(node: str) -> bool | None:
+        check = checks.get(node)
+        return None if check is None else check(bench.state())
+
+    return confirm
+
+
+def task_plans() -> dict[str, NodePlan]:
+    """How the construction task's skill nodes run with the shipped skills."""
+    library = shipped_library()
+    view = read_task_view(TaskTree(load_task_definition(TASK)).snapshot())
+    skills = {leaf.skill: library.load(leaf.skill) for leaf in view.leaves.values()}
+    return plan_nodes(view, skills)
+
+
+class _Episode:
+    """The parts of one episode and its loop."""
+
+    def __init__(self, config: ScenarioConfig, folder: Path) -> None:
+        self.config = config
+        mode = config.mode
+        seed = config.seed
+        self.bench = bench = Workbench(seed=seed)
+        for block, dx, dy in config.variation.block_shifts:
+            bench.move_block(block, bench.block_position(block)[:2] + np.array([dx, dy]))
+        bench.step(0.05)
+        self.definition = load_task_definition(TASK)
+        self.bus = InProcessBus()
+        self.store = TaskStore(folder / f"{TASK}.taskdb", synchronous="NORMAL")
+        self.manager = TaskTreeManager(self.definition, self.store, self.bus).start()
+        self.robot_tree = TaskTreeClient(self.bus)
+        self.human_tree = TaskTreeClient(self.bus)
+        library = shipped_library()
+        view = read_task_view(self.manager.snapshot())
+        skills = {leaf.skill: library.load(leaf.skill) for leaf in view.leaves.values()}
+        self.plans = plans = plan_nodes(view, skills)
+        world = BenchWorld(bench)
+        lead = 2.0 if config.policy is Policy.LEAD2 else 1.0
+        self.field = SocialForceField(SocialForceParams(lead=lead))
+        planner_mode = Mode.PEER if config.policy is Policy.RANDOM else mode
+        order = config.order
+        if order is None and mode is Mode.INSTRUCTOR:
+            order = FIG6_LESSONS
+        self.lessons = tuple(order) if order is not None else ()
+        params = ExecutiveParams(
+            pause_when_stale=config.policy is not Policy.RANDOM, round_pause=1.5
+        )
+        self.robot = CooperativeExecutive(
+            ROBOT,
+            RolePlanner(planner_mode),
+            self.robot_tree,
+            plans,
+            {arm: bench.arm(arm) for arm in layout.ARM_NAMES},
+            world,
+            {arm: world_solver(bench, arm) for arm in layout.ARM_NAMES},
+            layout.arm_base_pose,
+            {arm: retarget(skills["rest"], arm) for arm in layout.ARM_NAMES},
+            confirm=_goal_check(bench),
+            order=order,
+            params=params,
+            seed=seed,
+        )
+        rng = np.random.default_rng([seed, 1])
+        self.sample_rng = np.random.default_rng([seed, 2])
+
+        def regions(node: str) -> np.ndarray:
+            return keyframe_positions(plans[node], world, layout.arm_base_pose)
+
+        self.regions = regions
+        human_args = (bench, self.human_tree, regions, config.variation, rng)
+        self.human: ScriptedHuman
+        if config.scenario == "fig4":
+            self.human = Instructor(*human_args, lessons=FIG4_LESSONS)
+        elif config.scenario == "fig5":
+            self.human = Partner(*human_args)
+        else:
+            self.human = Student(*human_args, plans=plans)
+        self.sensor = ProximitySensor(bench)
+        self.events: list[dict[str, Any]] = []
+        self.min_separation = math.inf
+        self.conflicts = 0
+        self.protective_stops = 0
+        self.idle_time = 0.0
+        self._near: set[str] = set()
+        self._inside: set[str] = set()
+        self._recent: dict[str, float] = {}
+        self._last_sample = -math.inf
+        self._last_hand: np.ndarray | None = None
+        self._hand_speed = 0.0
+        self.completed_at: float | None = None
+
+    def close(self) -> None:
+        self.robot_tree.close()
+        self.human_tree.close()
+        self.manager.stop()
+        self.store.close()
+        self.bench.close()
+
+    # -- the loop ------------------------------------------------------------------------
+
+    def run(self) -> ScenarioResult:
+        config = self.config
+        bench = self.bench
+        start = ROBOT_START[config.scenario]
+        next_check = 0.0
+        while bench.time < config.max_time:
+            bench.step(TICK)
+            t = bench.time
+            self.human.update(t, self.robot)
+            self._drain_human()
+            self._sample_hand(t)
+            readings = self._measure(t)
+            if t >= start:
+                force = (
+                    zero_force
+                    if config.policy is Policy.RANDOM
+                    else other_agents_force(self.field, ROBOT, now=t)
+                )
+                senses = Senses(
+                    t,
+                    force,
+                    hand_age=t - self._last_sample,
+                    hand_speed=self._hand_speed,
+                    arms=readings,
+                )
+                for event in self.robot.tick(senses):
+                    self.events.append(event)
+                    if event["type"] == "protective_stop":
+                        self.protective_stops += 1
+            self._intrusions(t)
+            if not self._robot_working() and self.completed_at is None:
+                self.idle_time += TICK
+            if t >= next_check:
+                next_check = t + 0.1
+                if self._completed():
+                    self.completed_at = t
+                    self.events.append(
+                        {
+                            "t": round(t, 4),
+                            "agent": "task_tree",
+                            "type": "complete",
+                            "node": self._goal_node(),
+                        }
+                    )
+                    break
+        self._drain_human()
+        return self._result()
+
+    def _drain_human(self) -> None:
+        if self.human.events:
+            self.events.extend(self.human.events)
+            self.human.events.clear()
+
+    def _sample_hand(self, t: float) -> None:
+        if t - self._last_sample < HAND_PERIOD - 1e-9:
+            return
+        dropout = self.config.hand_dropout
+        if dropout is not None and dropout[0] <= t < dropout[0] + dropout[1]:
+            return
+        hand = self.bench.hand_position()
+        if self._last_hand is not None and math.isfinite(self._last_sample):
+            self._hand_speed = float(
+                np.linalg.norm(hand - self._last_hand) / (t - self._last_sample)
+            )
+        self._last_hand = hand
+        self._last_sample = t
+        noisy = hand[:2] + self.sample_rng.normal(0.0, HAND_NOISE, 2)
+        self.field.add(HUMAN, t, noisy)
+
+    def _measure(self, t: float) -> dict[str, ArmReading]:
+        readings = {}
+        for arm, reading in self.sensor.measure_all().items():
+            readings[arm] = ArmReading(reading.separation, reading.speed)
+            near = reading.moving and reading.separation < CONFLICT_DISTANCE
+            if reading.moving:
+                self.min_separation = min(self.min_separation, reading.separation)
+            if near and arm not in self._near:
+                self.conflicts += 1
+                job = self.robot.job(arm)
+                self.events.append(
+                    {
+                        "t": round(t, 4),
+                        "agent": HUMAN,
+                        "type": "conflict",
+                        "node": None if job is None else job[1],
+                        "arm": arm,
+                        "separation": round(reading.separation, 4),
+                    }
+                )
+            (self._near.add if near else self._near.discard)(arm)
+        return readings
+
+    def _robot_working(self) -> bool:
+        for arm in layout.ARM_NAMES:
+            job = self.robot.job(arm)
+            if job is not None and job[0].value in ("task", "demo"):
+                return True
+        return False
+
+    def _intrusions(self, t: float) -> None:
+        """An ``intrusion`` event when the hand (as last sampled) enters the region of a skill
+        node the robot executes, or executed less than ``INTRUSION_MEMORY`` ago (so a hand
+        arriving just after the robot yielded still counts)."""
+        for arm in layout.ARM_NAMES:
+            job = self.robot.job(arm)
+            if job is not None and job[0].value in ("task", "demo") and job[1] is not None:
+                self._recent[job[1]] = t
+        if self._last_hand is None or abs(self._last_sample - t) > 1e-9:
+            return
+        for node, seen in list(self._recent.items()):
+            if t - seen > INTRUSION_MEMORY:
+                del self._recent[node]
+                self._inside.discard(node)
+                continue
+            points = self.regions(node)[:, :2]
+            distance = float(np.min(np.linalg.norm(points - self._last_hand[:2], axis=1)))
+            if distance > INTRUSION_RADIUS:
+                self._inside.discard(node)
+            elif node not in self._inside:
+                self._inside.add(node)
+                self.events.append(
+                    {
+                        "t": round(t, 4),
+                        "agent": HUMAN,
+                        "type": "intrusion",
+                        "node": node,
+                        "distance": round(distance, 4),
+                    }
+                )
+
+    def _goal_node(self) -> str:
+        return (
+            str(self.definition.root.id) if self.config.mode is not Mode.INSTRUCTOR else "lessons"
+        )
+
+    def _completed(self) -> bool:
+        snapshot = self.manager.snapshot()
+        if self.config.mode is Mode.INSTRUCTOR and self.config.policy is not Policy.RANDOM:
+            return all(
+                snapshot_node(snapshot, node)["status"] == Status.DONE.value
+                for node in self.lessons
+            )
+        root_done = snapshot["root"]["status"] == Status.DONE.value
+        return root_done and predicates.construction_done(self.bench.state())
+
+    def _result(self) -> ScenarioResult:
+        events = sorted(self.events, key=lambda e: e["t"])
+        completed = self.completed_at is not None
+        metrics = EpisodeMetrics(
+            completed=completed,
+            completion_time=self.completed_at,
+            conflicts=self.conflicts,
+            aborts=sum(1 for e in events if e["type"] == "abort"),
+            protective_stops=self.protective_stops,
+            idle_time=round(self.idle_time, 4),
+            min_separation=self.min_separation,
+            skills_run=sum(
+                1 for e in events if e["type"] in ("skill_start", "stage") and e["agent"] == ROBOT
+            ),
+        )
+        learned = tuple(self.robot.done_order) if self.config.mode is Mode.STUDENT else ()
+        return ScenarioResult(
+            config=self.config,
+            completed=completed,
+            sim_time=round(self.bench.time, 4),
+            min_separation=self.min_separation,
+            events=events,
+            metrics=metrics,
+            learned_order=learned,
+        )
+
+
+def run_scenario(config: ScenarioConfig) -> ScenarioResult:
+    """Play one episode and return its result (deterministic for a given config)."""
+    with tempfile.TemporaryDirectory(prefix="cobench-episode-") as folder:
+        episode = _Episode(config, Path(folder))
+        try:
+            return episode.run()
+        finally:
+            episode.close()
