@@ -154,3 +154,49 @@ def test_lookahead_sees_an_invasion_of_a_later_skill() -> None:
     ahead = RolePlanner("peer", PlannerParams(lookahead=2)).decide(obs)
     assert (ahead.action, ahead.role) == (Action.ABORT, "r1")
     assert ahead.scores["r0"].keyframe_forces == ((0.0,), (0.9,))
+
+
+def _waiting_on_push(owner_of_join: str | None) -> TaskTree:
+    """The construction task with the robot holding the top piece, red picked up, and
+    ``place_red`` waiting for ``push_blue``; ``join_bases`` held by ``owner_of_join``."""
+    from cobench.tasks import load_task
+
+    tree = load_task("construction")
+    tree.claim("place_top", AGENT)
+    tree.start("pickup_red", AGENT)
+    tree.complete("pickup_red", AGENT)
+    if owner_of_join is not None:
+        tree.claim("join_bases", owner_of_join)
+    return tree
+
+
+CONSTRUCTION_KEYFRAMES = {
+    "locate_blue": [[0.23, 0.0]],
+    "push_blue": [[0.1, 0.02]],
+    "pickup_red": [[-0.38, 0.04]],
+    "place_red": [[-0.075, 0.02]],
+    "rest": [[0.0, 0.3]],
+}
+
+
+def test_a_peer_blocked_by_an_unclaimed_role_switches_to_do_that_work() -> None:
+    obs = observe(_waiting_on_push(None), keyframes=CONSTRUCTION_KEYFRAMES, role="place_top")
+    decision = RolePlanner("peer").decide(obs)
+    assert (decision.action, decision.role) == (Action.ABORT, "join_bases")
+    assert "push_blue" in decision.reason
+
+
+def test_a_peer_waits_when_someone_else_does_the_work_it_waits_for() -> None:
+    obs = observe(_waiting_on_push("human"), keyframes=CONSTRUCTION_KEYFRAMES, role="place_top")
+    decision = RolePlanner("peer").decide(obs)
+    assert (decision.action, decision.skill) == (Action.WAIT, "place_red")
+
+
+def test_a_peer_does_not_switch_into_a_crowded_role_it_waits_for() -> None:
+    def on_blue(points: object) -> list[float]:
+        return [0.9 if x > 0.05 else 0.0 for x, _ in points]  # type: ignore[attr-defined]
+
+    tree = _waiting_on_push(None)
+    obs = observe(tree, on_blue, keyframes=CONSTRUCTION_KEYFRAMES, role="place_top")
+    decision = RolePlanner("peer").decide(obs)
+    assert decision.action is not Action.ABORT

@@ -209,14 +209,13 @@ def test_a_non_finite_time_is_refused(t: float) -> None:
         SeparationMonitor(PARAMS).update(t, 1.0, 0.0, 0.0)
 
 
-def test_nan_separation_is_refused_and_changes_nothing() -> None:
+def test_a_nan_separation_counts_as_contact_and_stops() -> None:
+    """A reading nobody can trust must not let the arm move: NaN stops like contact."""
     monitor = SeparationMonitor(PARAMS)
     monitor.update(0.0, 1.0, 0.0, 0.0)
-    with pytest.raises(ValueError, match="separation"):
-        monitor.update(1.0, math.nan, 0.0, 0.0)
-    # The refused reading did not advance the clock or change the state.
-    assert monitor.clearance is Clearance.CLEAR
-    assert not monitor.update(0.5, 1.0, 0.0, 0.0).stop
+    verdict = monitor.update(1.0, math.nan, 0.0, 0.0)
+    assert verdict.stop
+    assert verdict.separation == 0.0
 
 
 @pytest.mark.parametrize("separation", [-0.01, -math.inf])

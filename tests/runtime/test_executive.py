@@ -335,7 +335,9 @@ def test_a_hand_inside_the_protective_distance_stops_the_arm_until_it_stays_clea
     started_on(rig, "locate_blue", busy)
     right = rig.controllers["right_arm"]
     arm_speed = 0.2
-    required = params.separation.protective_distance(0.0, arm_speed)
+    # an arm slower than resume_speed is judged at resume_speed (the speed it may set off at)
+    judged = max(arm_speed, params.resume_speed)
+    required = params.separation.protective_distance(0.0, judged)
     close = {"right_arm": ArmReading(required / 2, arm_speed)}
     before = right.joint_positions()
     stop = rig.run_until("protective_stop", "locate_blue", busy, limit=DT, arms=close)
@@ -765,3 +767,83 @@ def test_a_task_naming_a_missing_skill_is_refused_listing_it() -> None:
         plan_nodes(read_task_view(tree.snapshot()), library)
     assert isinstance(error.value, ValueError)
     assert "locate_blue" not in str(error.value).split("(it has")[0]
+
+
+# -- found in review ------------------------------------------------------------------------
+
+
+class Breaking(FakeArmController):
+    """A controller whose state reads start failing (a dropped connection)."""
+
+    broken = False
+
+    def is_moving(self) -> bool:
+        if self.broken:
+            raise ConnectionError("the arm's driver stopped answering")
+        return super().is_moving()
+
+
+def test_a_controller_that_raises_ends_its_job_once_and_is_stopped() -> None:
+    rig = Rig("peer")
+    broken = Breaking(q0=layout.REST_POSE)
+    rig.controllers["right_arm"] = broken
+    rig.executive = CooperativeExecutive(
+        AGENT,
+        RolePlanner("peer"),
+        rig.tree,
+        rig.plans,
+        rig.controllers,
+        WORLD,
+        dict.fromkeys(ARMS, seed_solver),
+        layout.arm_base_pose,
+        {arm: retarget(skills()["rest"], arm) for arm in ARMS},
+        params=ExecutiveParams(),
+    )
+    busy = rig.force_on("pickup_red")
+    started_on(rig, "locate_blue", busy)
+    broken.broken = True
+    rig.run(1.0, busy)
+    fails = [e for e in rig.events if e["type"] == "fail"]
+    # each execution fails once and ends; the retry fails too, and then the role is given up
+    assert len(fails) == ExecutiveParams().max_failures
+    assert all("stopped answering" in e["reason"] for e in fails)
+    kinds = [(e["type"], e["node"]) for e in rig.events if e["t"] >= fails[-1]["t"]]
+    assert kinds[:3] == [
+        ("fail", "locate_blue"),
+        ("give_up", "locate_blue"),
+        ("release", "join_bases"),
+    ]
+    assert ("claim", "join_bases") not in kinds, "not claimed again during give_up_pause"
+    assert rig.executive.job("right_arm") is None
+    roles = [r for r in rig.tree.snapshot()["root"]["children"] if _owner_is_robot(r)]
+    assert len(roles) <= 1, "never two roles, even after a broken arm"
+
+
+def _owner_is_robot(node: Mapping[str, Any]) -> bool:
+    if node.get("owner") == AGENT and node["status"] != "done":
+        return True
+    return any(_owner_is_robot(child) for child in node.get("children", ()))
+
+
+def test_an_unknown_hand_age_counts_as_stale() -> None:
+    rig = Rig("peer")
+    events = rig.step(rig.force_on("pickup_red"), hand_age=math.nan)
+    assert [e["type"] for e in events] == ["stale"]
+    assert events[0]["hand_age"] is None
+
+
+def test_a_peer_does_not_thrash_between_a_blocked_role_and_the_one_it_waits_for() -> None:
+    """Holding the top piece with red picked up, the peer goes to join the bases (what it
+    waits for) and stays there, even with some force on the join, instead of switching back
+    to a role where it could only wait."""
+    rig = Rig("peer")
+    rig.tree.claim("place_top", AGENT)
+    rig.tree.start("pickup_red", AGENT)
+    rig.tree.complete("pickup_red", AGENT)
+    some = near(rig.keyframes("locate_blue"), value=0.4)
+    rig.run(3.0, some)
+    switches = [e for e in rig.events if e["type"] in ("claim", "release")]
+    assert [(e["type"], e["node"]) for e in switches] == [
+        ("release", "place_top"),
+        ("claim", "join_bases"),
+    ]

@@ -161,6 +161,8 @@ class PolicySummary:
         min_separation_min, min_separation_mean: the smallest and the mean per-episode
             minimum hand-to-moving-arm distance (m) over the episodes in which an arm moved
             (``None`` if no arm ever moved).
+        guided_mean: student mode: the mean fraction of the robot's skills that were the
+            one the instructor last gestured at (``None`` in the other modes).
     """
 
     episodes: int
@@ -174,6 +176,7 @@ class PolicySummary:
     skills_run_mean: float
     min_separation_min: float | None
     min_separation_mean: float | None
+    guided_mean: float | None = None
 
     @classmethod
     def of(cls, metrics: Sequence[EpisodeMetrics]) -> PolicySummary:
@@ -198,6 +201,7 @@ class PolicySummary:
             skills_run_mean=math.fsum(m.skills_run for m in metrics) / n,
             min_separation_min=min(separations) if separations else None,
             min_separation_mean=_mean(separations),
+            guided_mean=_mean([m.guided for m in metrics if m.guided is not None]),
         )
 
     def to_dict(self) -> dict[str, Any]:

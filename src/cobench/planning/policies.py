@@ -124,13 +124,17 @@ def peer(observation: Observation, params: PlannerParams) -> Decision:
     Not holding: ``CLAIM`` the most desirable candidate (least force; ties at random), or
     ``WAIT`` if there is none. Holding (executing, about to start, or halted), in order:
 
-    1. the best unclaimed role beats the held one by more than ``abort_threshold`` ->
-       ``ABORT`` (``role`` = the one to switch to);
+    1. the best unclaimed role that has a skill ready to start beats the held one by more
+       than ``abort_threshold`` -> ``ABORT`` (``role`` = the one to switch to);
     2. halted -> ``RESUME`` once the held role's desirability is at or above
        ``halt_threshold``, else ``HALT`` (stay halted);
     3. no unclaimed role and desirability below ``halt_threshold`` -> ``HALT``;
-    4. executing -> ``CONTINUE``; else start the next skill (``CLAIM`` with ``skill``) or
-       ``WAIT`` for its preconditions.
+    4. executing -> ``CONTINUE``;
+    5. nothing of the held role can start because it waits for a node of an unclaimed role
+       whose desirability is at or above ``halt_threshold`` -> ``ABORT`` to that role (a
+       peer does the work it waits for when nobody else will);
+    6. else start the next skill (``CLAIM`` with ``skill``) or ``WAIT`` for its
+       preconditions.
     """
     mode, held = Mode.PEER, observation.role
     roles = candidates(observation)
@@ -146,7 +150,11 @@ def peer(observation: Observation, params: PlannerParams) -> Decision:
         )
         return _decision(observation, mode, params, scores, Action.CLAIM, reason, best.role)
     mine = scores[held].desirability
-    unclaimed = [scores[role.id] for role in roles if role.id != held and not role.owners]
+    unclaimed = [
+        scores[role.id]
+        for role in roles
+        if role.id != held and not role.owners and _can_start(observation, role)
+    ]
     halt = params.halt_threshold
     level = f"{mine:.3f} {'<' if mine < halt else '>='} halt_threshold {halt:.3f}"
     if unclaimed:
@@ -174,7 +182,44 @@ def peer(observation: Observation, params: PlannerParams) -> Decision:
     if observation.executing:
         reason = f"{state}; continuing"
         return _decision(observation, mode, params, scores, Action.CONTINUE, reason, held)
+    blocker = _blocking_role(observation, held, scores, halt)
+    if blocker is not None:
+        waiting, role = blocker
+        reason = (
+            f"{state}; the held role's next skill waits for {waiting!r} of role {role!r}, which "
+            f"nobody holds and is not crowded; switching to it"
+        )
+        return _decision(observation, mode, params, scores, Action.ABORT, reason, role)
     return _start_next(observation, mode, params, scores, state)
+
+
+def _can_start(observation: Observation, role: RoleView) -> bool:
+    """Whether some unfinished skill of ``role`` could start now (its requirements done): a
+    peer never switches into a role where it could only wait."""
+    tree = observation.tree
+    return any(tree.ready(leaf) for leaf in role.next_skills(len(role.leaves)))
+
+
+def _blocking_role(
+    observation: Observation, held: str, scores: Scores, halt: float
+) -> tuple[str, str] | None:
+    """(pending node, role) when nothing of the held role can start because it waits for a
+    node of an unclaimed, uncrowded role: a peer holding it would wait for ever, since
+    nobody else will do that role's work (the construction task's ``place_red`` waits for
+    ``push_blue``)."""
+    tree = observation.tree
+    unfinished = tree.role(held).next_skills(len(tree.role(held).leaves))
+    if not unfinished or any(tree.ready(leaf) for leaf in unfinished):
+        return None
+    for node in tree.pending(unfinished[0]):
+        for role in tree.roles:
+            if role.id == held or role.done or role.owners:
+                continue
+            if node != role.id and node not in {leaf.id for leaf in role.leaves}:
+                continue
+            if scores[role.id].desirability >= halt:
+                return node, role.id
+    return None
 
 
 def instructor(observation: Observation, params: PlannerParams) -> Decision:

@@ -117,14 +117,15 @@ class SeparationMonitor:
         """Compare ``separation`` (m) with the protective distance at time ``t``.
 
         ``arm_speed`` is the speed the arm moves (or, while stopped, would move) at; an
-        unknown separation (no hand seen) is ``inf``, a negative one means contact; an
-        unknown (NaN) speed makes the protective distance infinite, so the arm stops.
+        unknown separation (no hand seen) is ``inf``, a negative one means contact, and a NaN
+        one counts as contact; an unknown (NaN) speed makes the protective distance infinite.
+        Either way the arm stops.
         """
         t = float(t)
         if not math.isfinite(t) or t < self._t:
             raise ValueError(f"t must be finite and not go backwards, got {t!r} after {self._t!r}")
-        if math.isnan(separation):
-            raise ValueError("separation must be a distance in m (inf when no hand), got nan")
+        if math.isnan(separation):  # a reading nobody can trust: assume contact
+            separation = 0.0
         self._t = t
         required = self.params.protective_distance(hand_speed, arm_speed)
         if math.isnan(required):  # a speed nobody knows: assume the worst

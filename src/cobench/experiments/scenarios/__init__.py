@@ -17,7 +17,17 @@ from cobench.experiments.scenarios.config import (
     ScenarioResult,
     Variation,
 )
-from cobench.experiments.scenarios.runner import run_scenario
+
+
+def __getattr__(name: str) -> object:
+    """``run_scenario`` loads the simulator, so only when asked for (``cobench --help`` and the
+    experiment sweep's parent process do not need MuJoCo)."""
+    if name == "run_scenario":
+        from cobench.experiments.scenarios.runner import run_scenario
+
+        return run_scenario
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "CONFLICT_DISTANCE",

@@ -20,6 +20,7 @@ from cobench.experiments.scenarios.ordering import (
     LearnedOrdering,
     OrderingError,
     check_order,
+    check_teachable,
     load_ordering,
     ordering_path,
     save_ordering,
@@ -74,10 +75,17 @@ def _order(args: argparse.Namespace) -> tuple[str, ...] | None:
     from cobench.tasks import load_task_definition
 
     definition = load_task_definition(TASK)
+    plans = task_plans()
     if args.order == "learned":
         path = args.order_file or ordering_path(TASK)
-        return teachable(load_ordering(path, definition).order, task_plans())
-    return check_order([part.strip() for part in args.order.split(",") if part.strip()], definition)
+        lessons = teachable(load_ordering(path, definition).order, plans)
+        if not lessons:
+            raise OrderingError(f"{path}: the learned ordering has no skill to demonstrate")
+        return check_order(lessons, definition)
+    order = check_order(
+        [part.strip() for part in args.order.split(",") if part.strip()], definition
+    )
+    return check_teachable(order, plans)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -100,11 +108,15 @@ def main(args: argparse.Namespace) -> int:
         print(f"cobench run: {error}", file=sys.stderr)
         return 2
     result = run_scenario(config)
-    saved = None
+    saved: Path | None = None
+    save_error = ""
     if result.learned_order and result.completed:
         path = args.save_order or ordering_path(TASK)
         source = f"cobench run {args.scenario} --seed {args.seed}"
-        saved = save_ordering(LearnedOrdering(TASK, result.learned_order, source), path)
+        try:
+            saved = save_ordering(LearnedOrdering(TASK, result.learned_order, source), path)
+        except OSError as error:
+            save_error = f"cobench run: could not keep the learned ordering in {path}: {error}"
     if args.json:
         print(json.dumps(result.to_dict()))
     else:
@@ -124,4 +136,7 @@ def main(args: argparse.Namespace) -> int:
         )
         if saved is not None:
             print(f"learned ordering {list(result.learned_order)} kept in {saved}")
+    if save_error:
+        print(save_error, file=sys.stderr)
+        return 1
     return 0 if result.completed else 1

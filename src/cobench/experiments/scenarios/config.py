@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cobench.planning import Mode
+from cobench.sim.layout import BLOCK_NAMES
 
 SCENARIOS: Mapping[str, Mode] = {
     "fig4": Mode.STUDENT,
@@ -79,12 +80,21 @@ class Variation:
         object.__setattr__(self, "speed", _positive("speed", self.speed))
         object.__setattr__(self, "reaction", _positive("reaction", self.reaction))
         noise = self.gesture_noise
-        if isinstance(noise, bool) or not isinstance(noise, int | float) or not noise >= 0:
-            raise ValueError(f"Variation.gesture_noise must be a number >= 0, got {noise!r}")
+        if isinstance(noise, bool) or not isinstance(noise, int | float) or not 0 <= noise < 1:
+            raise ValueError(
+                f"Variation.gesture_noise must be a finite number of metres >= 0, got {noise!r}"
+            )
         object.__setattr__(self, "gesture_noise", float(noise))
         shifts = []
         for entry in self.block_shifts:
+            if not isinstance(entry, tuple | list) or len(entry) != 3:
+                raise ValueError(f"Variation.block_shifts: expected (block, dx, dy), got {entry!r}")
             block, dx, dy = entry
+            if block not in BLOCK_NAMES:
+                raise ValueError(
+                    f"Variation.block_shifts: unknown block {block!r}; the blocks are "
+                    f"{list(BLOCK_NAMES)}"
+                )
             if not all(math.isfinite(v) and abs(v) <= BLOCK_SHIFT_LIMIT for v in (dx, dy)):
                 raise ValueError(
                     f"Variation.block_shifts: {block!r} moved by ({dx}, {dy}) m; each axis must "
@@ -97,8 +107,6 @@ class Variation:
     def sample(cls, rng: np.random.Generator) -> Variation:
         """A random human and table: speed in [0.8, 1.25], reaction in [0.2, 0.8] s, gesture
         noise in [2, 8] mm, each block moved by up to ``BLOCK_SHIFT_LIMIT`` per axis."""
-        from cobench.sim.layout import BLOCK_NAMES
-
         speed = float(rng.uniform(0.8, 1.25))
         reaction = float(rng.uniform(0.2, 0.8))
         noise = float(rng.uniform(0.002, 0.008))
@@ -150,16 +158,32 @@ class ScenarioConfig:
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-        object.__setattr__(self, "policy", Policy(self.policy))
-        if not (math.isfinite(self.max_time) and self.max_time > 0):
-            raise ValueError(f"max_time must be > 0 s, got {self.max_time!r}")
+        try:
+            object.__setattr__(self, "policy", Policy(self.policy))
+        except ValueError:
+            raise ValueError(
+                f"policy must be one of {[p.value for p in Policy]}, got {self.policy!r}"
+            ) from None
+        limit = self.max_time
+        if isinstance(limit, bool) or not isinstance(limit, int | float) or not 0 < limit < 1e6:
+            raise ValueError(f"max_time must be a number of seconds in (0, 1e6), got {limit!r}")
         if self.order is not None:
-            object.__setattr__(self, "order", tuple(self.order))
+            order = tuple(self.order)
+            if not order or not all(isinstance(node, str) for node in order):
+                raise ValueError(f"order must be a non-empty list of skill node ids, got {order!r}")
+            object.__setattr__(self, "order", order)
         if self.hand_dropout is not None:
-            start, duration = self.hand_dropout
-            if not (start >= 0 and duration > 0):
+            window = self.hand_dropout
+            ok = isinstance(window, tuple | list) and len(window) == 2
+            if ok:
+                start, duration = window
+                ok = all(
+                    isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in window
+                ) and (start >= 0 and duration > 0)
+            if not ok:
                 raise ValueError(
-                    f"hand_dropout must be (start >= 0, duration > 0) s, got {self.hand_dropout}"
+                    f"hand_dropout must be (start >= 0, duration > 0) in s, got {window!r}"
                 )
 
     @property
@@ -174,17 +198,20 @@ class EpisodeMetrics:
 
     Attributes:
         completed: the scenario's goal was reached (fig4, fig5: the structure is built and
-            the task tree is done; fig6: every lesson was taken up).
+            the task tree is done; fig6: every lesson was taken up, except under the random
+            baseline, which does not teach: there the structure built and the tree done).
         completion_time: sim seconds to completion, or ``None`` if not completed.
         conflicts: how many times the hand came within ``CONFLICT_DISTANCE`` of a moving
             robot arm (each entry counts once).
         aborts: how many times the robot aborted a role.
         protective_stops: how many times the speed-and-separation monitor stopped an arm.
-        idle_time: sim seconds the robot spent neither moving an arm nor executing, while the
-            task was not complete.
+        idle_time: sim seconds before completion in which no arm was doing task work or a
+            demonstration (a retreat to rest is idle; a paused or halted skill is not).
         min_separation: smallest distance (m) from the hand to a moving part of a robot arm
             (``inf`` if no arm ever moved).
         skills_run: how many skill executions started (demonstrations included).
+        guided: student mode (fig4): the fraction of the robot's skill executions that ran
+            the skill the instructor last gestured at; ``None`` in the other scenarios.
     """
 
     completed: bool
@@ -195,6 +222,7 @@ class EpisodeMetrics:
     idle_time: float
     min_separation: float
     skills_run: int
+    guided: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form (an infinite separation becomes ``None``)."""
@@ -207,6 +235,7 @@ class EpisodeMetrics:
             "idle_time": self.idle_time,
             "min_separation": None if math.isinf(self.min_separation) else self.min_separation,
             "skills_run": self.skills_run,
+            "guided": self.guided,
         }
 
 

@@ -19,6 +19,7 @@ takes to react and how precisely it aims come from the episode's
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -205,7 +206,13 @@ class Instructor(ScriptedHuman):
     def update(self, t: float, robot: CooperativeExecutive) -> None:
         self.update_hand()
         lesson = self.lesson
+        while lesson is not None and self.state in ("start", "waiting") and self._under_way(lesson):
+            self._index += 1  # the robot got there on its own: nothing to show
+            lesson = self.lesson
         if lesson is None:
+            if self.state == "gesturing" and not self.moving:
+                self.retreat()
+                self.state = "start"
             return
         if self.state == "start":
             self.after_reaction(t)
@@ -217,7 +224,7 @@ class Instructor(ScriptedHuman):
                 self.gesture_at(lesson, t)
                 self.state = "gesturing"
         elif self.state == "gesturing":
-            if _started(robot, lesson, self._mark):
+            if _started(robot, lesson, self._mark) or self._under_way(lesson):
                 self.after_reaction(t)
                 self.state = "seen"
             elif not self.moving:
@@ -227,6 +234,11 @@ class Instructor(ScriptedHuman):
             self.retreat()
             self._index += 1
             self.state = "start"
+
+    def _under_way(self, node: str) -> bool:
+        """Whether ``node`` is being done or done already (no need to point at it)."""
+        status, _ = self.status(node)
+        return status in (Status.ACTIVE.value, Status.DONE.value)
 
 
 class Partner(ScriptedHuman):
@@ -303,6 +315,8 @@ class Partner(ScriptedHuman):
     def _on_leaving(self, t: float, robot: CooperativeExecutive) -> None:
         if predicates.bases_joined(self.bench.state()):
             self.complete_role("join_bases", t)
+        else:  # gave up: let someone else have the role
+            self.request("release", "join_bases", t)
         self.state = "done"
 
     def _on_other(self, t: float, robot: CooperativeExecutive) -> None:
@@ -329,6 +343,8 @@ class Partner(ScriptedHuman):
     def _on_leaving_top(self, t: float, robot: CooperativeExecutive) -> None:
         if predicates.red_on_top(self.bench.state()):
             self.complete_role("place_top", t)
+        else:
+            self.request("release", "place_top", t)
         self.state = "done"
 
 
@@ -353,6 +369,36 @@ def _push_strokes(bench: Workbench) -> list[dict[str, Any]]:
 def _red_top(bench: Workbench) -> FloatArray:
     blue, green = bench.block_position("blue_block"), bench.block_position("green_block")
     return np.asarray((blue[:2] + green[:2]) / 2)
+
+
+class RemoteHuman(ScriptedHuman):
+    """A person at the browser: the hand goes where the last command put it (a drag on the
+    live workbench), and the task tree is theirs to use through the tablet page."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._target: FloatArray | None = None
+        self._lock = threading.Lock()
+
+    def command(self, position: Sequence[float]) -> None:
+        """Move the hand to ``position`` ((x, y) at pointing height, or (x, y, z), m).
+        Safe to call from any thread; ``ValueError`` if it is outside the hand's reach."""
+        point = [float(v) for v in position]
+        if len(point) not in (2, 3) or not all(math.isfinite(v) for v in point):
+            raise ValueError(f"a hand command is (x, y) or (x, y, z) in m, got {position!r}")
+        if len(point) == 2:
+            point.append(POINT_HEIGHT)
+        problem = layout.within_hand_bounds(tuple(point))
+        if problem is not None:
+            raise ValueError(f"the hand cannot go to {point}: {problem}")
+        with self._lock:
+            self._target = np.array(point)
+
+    def update(self, t: float, robot: CooperativeExecutive) -> None:
+        with self._lock:
+            target, self._target = self._target, None
+        if target is not None:
+            self.bench.set_hand(target)
 
 
 FIG6_LESSONS = ("locate_blue", "push_blue", "pickup_red", "place_red")

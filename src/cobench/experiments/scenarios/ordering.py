@@ -76,6 +76,28 @@ def check_order(order: Sequence[str], definition: TaskDefinition) -> tuple[str, 
         raise OrderingError(f"order lists {repeated} more than once")
     if not order:
         raise OrderingError("an order needs at least one skill node")
+    for k, node in enumerate(order):
+        needed = [
+            n
+            for n in definition.required(node)
+            if definition.node(n).kind is Kind.SKILL and n not in order[:k]
+        ]
+        if needed:
+            raise OrderingError(
+                f"order teaches {node!r} before {needed}, which it requires: put them first"
+            )
+    return tuple(order)
+
+
+def check_teachable(order: Sequence[str], plans: Mapping[str, NodePlan]) -> tuple[str, ...]:
+    """``order`` if an instructor can demonstrate every node of it; else
+    :class:`OrderingError` naming those with nothing to stage (see :func:`teachable`)."""
+    bare = [node for node in order if node not in teachable([node], plans)]
+    if bare:
+        raise OrderingError(
+            f"order names {bare}, whose skills have no keyframe before their goal: there is "
+            "nothing to demonstrate in stages"
+        )
     return tuple(order)
 
 

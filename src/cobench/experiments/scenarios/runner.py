@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +35,12 @@ from cobench.experiments.scenarios.humans import (
     HUMAN,
     Instructor,
     Partner,
+    RemoteHuman,
     ScriptedHuman,
     Student,
 )
 from cobench.planning import Mode, RolePlanner, other_agents_force, read_task_view
-from cobench.runtime.bus import InProcessBus
+from cobench.runtime.bus import Bus, InProcessBus
 from cobench.runtime.executive import (
     ArmReading,
     CooperativeExecutive,
@@ -110,10 +111,36 @@ def task_plans() -> dict[str, NodePlan]:
     return plan_nodes(view, skills)
 
 
-class _Episode:
-    """The parts of one episode and its loop."""
+class Episode:
+    """The parts of one episode and its loop, a tick at a time.
 
-    def __init__(self, config: ScenarioConfig, folder: Path) -> None:
+    ``run_scenario`` plays it to the end at once; the live demo steps it in real time and
+    publishes what happens. Args:
+        config: what to play.
+        database: the task tree manager's SQLite file (an existing one is replaced).
+        bus: the bus the manager serves on and the agents talk over (a fresh in-process
+            bus by default; the demo shares its bus with the web gateway).
+        human: ``"scripted"`` (the scenario's reactive human) or ``"remote"`` (the hand
+            goes where :meth:`command_hand` says: a person at the browser).
+    """
+
+    def __init__(
+        self,
+        config: ScenarioConfig,
+        database: Path,
+        *,
+        bus: Bus | None = None,
+        human: str = "scripted",
+    ) -> None:
+        if human not in ("scripted", "remote"):
+            raise ValueError(f"human must be 'scripted' or 'remote', got {human!r}")
+        try:
+            self._build(config, database, bus, human)
+        except BaseException:
+            self.close()  # nothing half-built outlives a failed start
+            raise
+
+    def _build(self, config: ScenarioConfig, database: Path, bus: Bus | None, human: str) -> None:
         self.config = config
         mode = config.mode
         seed = config.seed
@@ -122,8 +149,12 @@ class _Episode:
             bench.move_block(block, bench.block_position(block)[:2] + np.array([dx, dy]))
         bench.step(0.05)
         self.definition = load_task_definition(TASK)
-        self.bus = InProcessBus()
-        self.store = TaskStore(folder / f"{TASK}.taskdb", synchronous="NORMAL")
+        self.bus: Bus = InProcessBus() if bus is None else bus
+        self._owns_bus = bus is None
+        database.unlink(missing_ok=True)
+        for suffix in ("-wal", "-shm"):
+            database.with_name(database.name + suffix).unlink(missing_ok=True)
+        self.store = TaskStore(database, synchronous="NORMAL")
         self.manager = TaskTreeManager(self.definition, self.store, self.bus).start()
         self.robot_tree = TaskTreeClient(self.bus)
         self.human_tree = TaskTreeClient(self.bus)
@@ -166,7 +197,9 @@ class _Episode:
         self.regions = regions
         human_args = (bench, self.human_tree, regions, config.variation, rng)
         self.human: ScriptedHuman
-        if config.scenario == "fig4":
+        if human == "remote":
+            self.human = RemoteHuman(*human_args)
+        elif config.scenario == "fig4":
             self.human = Instructor(*human_args, lessons=FIG4_LESSONS)
         elif config.scenario == "fig5":
             self.human = Partner(*human_args)
@@ -185,63 +218,96 @@ class _Episode:
         self._last_hand: np.ndarray | None = None
         self._hand_speed = 0.0
         self.completed_at: float | None = None
+        self._next_check = 0.0
 
     def close(self) -> None:
-        self.robot_tree.close()
-        self.human_tree.close()
-        self.manager.stop()
-        self.store.close()
-        self.bench.close()
+        """Stop the manager and free the simulator (and the bus, if the episode made it).
+        Safe on an episode whose construction failed half way."""
+        for part in ("robot_tree", "human_tree"):
+            client = self.__dict__.get(part)
+            if client is not None:
+                client.close()
+        for part, action in (("manager", "stop"), ("store", "close"), ("bench", "close")):
+            thing = self.__dict__.get(part)
+            if thing is not None:
+                getattr(thing, action)()
+        if self.__dict__.get("_owns_bus"):
+            self.bus.close()
+
+    def command_hand(self, position: Sequence[float]) -> None:
+        """Where a remote human's hand should be (x, y, or x, y, z; m): applied at the next
+        tick. ``ValueError`` if the episode's human is scripted or the point is outside the
+        hand's reach."""
+        if not isinstance(self.human, RemoteHuman):
+            raise ValueError("this episode's human is scripted; start it with human='remote'")
+        self.human.command(position)
 
     # -- the loop ------------------------------------------------------------------------
 
+    @property
+    def last_sample(self) -> tuple[float, np.ndarray] | None:
+        """(time, position) of the newest hand sample the robot received, if any."""
+        if self._last_hand is None:
+            return None
+        return self._last_sample, self._last_hand
+
+    @property
+    def finished(self) -> bool:
+        """Whether the episode ended: completed, or out of time."""
+        return self.completed_at is not None or self.bench.time >= self.config.max_time
+
     def run(self) -> ScenarioResult:
-        config = self.config
-        bench = self.bench
-        start = ROBOT_START[config.scenario]
-        next_check = 0.0
-        while bench.time < config.max_time:
-            bench.step(TICK)
-            t = bench.time
-            self.human.update(t, self.robot)
-            self._drain_human()
-            self._sample_hand(t)
-            readings = self._measure(t)
-            if t >= start:
-                force = (
-                    zero_force
-                    if config.policy is Policy.RANDOM
-                    else other_agents_force(self.field, ROBOT, now=t)
-                )
-                senses = Senses(
-                    t,
-                    force,
-                    hand_age=t - self._last_sample,
-                    hand_speed=self._hand_speed,
-                    arms=readings,
-                )
-                for event in self.robot.tick(senses):
-                    self.events.append(event)
-                    if event["type"] == "protective_stop":
-                        self.protective_stops += 1
-            self._intrusions(t)
-            if not self._robot_working() and self.completed_at is None:
-                self.idle_time += TICK
-            if t >= next_check:
-                next_check = t + 0.1
-                if self._completed():
-                    self.completed_at = t
-                    self.events.append(
-                        {
-                            "t": round(t, 4),
-                            "agent": "task_tree",
-                            "type": "complete",
-                            "node": self._goal_node(),
-                        }
-                    )
-                    break
+        """Play to the end and return the result."""
+        while self.step():
+            pass
+        return self.result()
+
+    def step(self) -> bool:
+        """One control tick (10 ms of simulated time); False once the episode has ended."""
+        if self.finished:
+            return False
+        config, bench = self.config, self.bench
+        bench.step(TICK)
+        t = bench.time
+        self.human.update(t, self.robot)
         self._drain_human()
-        return self._result()
+        self._sample_hand(t)
+        readings = self._measure(t)
+        if t >= ROBOT_START[config.scenario]:
+            force = (
+                zero_force
+                if config.policy is Policy.RANDOM
+                else other_agents_force(self.field, ROBOT, now=t)
+            )
+            senses = Senses(
+                t,
+                force,
+                hand_age=t - self._last_sample,
+                hand_speed=self._hand_speed,
+                arms=readings,
+            )
+            for event in self.robot.tick(senses):
+                self.events.append(event)
+                if event["type"] == "protective_stop":
+                    self.protective_stops += 1
+        self._intrusions(t)
+        if not self._robot_working():
+            self.idle_time += TICK
+        if t >= self._next_check:
+            self._next_check = t + 0.1
+            if self._completed():
+                self.completed_at = t
+                self.events.append(
+                    {
+                        "t": round(t, 4),
+                        "agent": "task_tree",
+                        "type": "complete",
+                        "node": self._goal_node(),
+                    }
+                )
+                self._drain_human()
+                return False
+        return not self.finished
 
     def _drain_human(self) -> None:
         if self.human.events:
@@ -340,7 +406,9 @@ class _Episode:
         root_done = snapshot["root"]["status"] == Status.DONE.value
         return root_done and predicates.construction_done(self.bench.state())
 
-    def _result(self) -> ScenarioResult:
+    def result(self) -> ScenarioResult:
+        """What happened so far (the whole episode once :attr:`finished`)."""
+        self._drain_human()
         events = sorted(self.events, key=lambda e: e["t"])
         completed = self.completed_at is not None
         metrics = EpisodeMetrics(
@@ -351,6 +419,7 @@ class _Episode:
             protective_stops=self.protective_stops,
             idle_time=round(self.idle_time, 4),
             min_separation=self.min_separation,
+            guided=_guided(events) if self.config.scenario == "fig4" else None,
             skills_run=sum(
                 1 for e in events if e["type"] in ("skill_start", "stage") and e["agent"] == ROBOT
             ),
@@ -367,10 +436,23 @@ class _Episode:
         )
 
 
+def _guided(events: list[dict[str, Any]]) -> float | None:
+    """The fraction of the robot's skill starts that started the skill last gestured at."""
+    last: str | None = None
+    followed = started = 0
+    for event in events:
+        if event["type"] == "gesture" and event["agent"] == HUMAN:
+            last = event["node"]
+        elif event["type"] == "skill_start" and event["agent"] == ROBOT:
+            started += 1
+            followed += event["node"] == last
+    return followed / started if started else None
+
+
 def run_scenario(config: ScenarioConfig) -> ScenarioResult:
     """Play one episode and return its result (deterministic for a given config)."""
     with tempfile.TemporaryDirectory(prefix="cobench-episode-") as folder:
-        episode = _Episode(config, Path(folder))
+        episode = Episode(config, Path(folder) / f"{TASK}.taskdb")
         try:
             return episode.run()
         finally:

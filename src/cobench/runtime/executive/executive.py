@@ -252,6 +252,7 @@ class CooperativeExecutive:
         self._rounds: dict[str, int] = {}
         self._failures: dict[str, int] = {}
         self._cooling: dict[str, float] = {}
+        self._last_refusal: tuple[str, str, str] | None = None
         self._t = -math.inf
         self.events: list[Event] = []
         """Everything done or seen, oldest first."""
@@ -310,14 +311,16 @@ class CooperativeExecutive:
         """The speed-and-separation monitor of every arm, and the retreat clearance: an arm
         going back to rest after yielding waits, still, until the hand is at least
         ``retreat_clearance`` away (it has no task there, so it need not move near anyone).
-        An arm without a reading this tick keeps its last verdict."""
+        An arm without a reading this tick keeps its last verdict; an arm never read is not
+        monitored (a setup without a separation sensor)."""
         for arm, monitor in self._monitors.items():
             reading = senses.arms.get(arm)
             if reading is None:
                 continue
             holds = self._holds[arm]
-            stopped = monitor.clearance.value == "stopped"
-            speed = max(reading.speed, self.params.resume_speed) if stopped else reading.speed
+            # an idle or slow arm is judged at the speed it may set off at, so it never
+            # starts moving with a hand just beyond the bare margin
+            speed = max(reading.speed, self.params.resume_speed)
             verdict = monitor.update(senses.t, reading.separation, senses.hand_speed, speed)
             if verdict.stop:
                 holds.add("separation")
@@ -345,9 +348,10 @@ class CooperativeExecutive:
     def _guard_stream(self, senses: Senses) -> None:
         if not (self.params.pause_when_stale and self.planner.mode is Mode.PEER):
             return
-        stale = senses.hand_age > self.params.stale_after
+        stale = not senses.hand_age <= self.params.stale_after  # NaN: stale
         if stale and not self._stale:
-            self._event("stale", self.executing, hand_age=round(min(senses.hand_age, 1e9), 3))
+            age = senses.hand_age if math.isfinite(senses.hand_age) else None
+            self._event("stale", self.executing, hand_age=None if age is None else round(age, 3))
         elif self._stale and not stale:
             self._event("fresh", self.executing)
         self._stale = stale
@@ -380,8 +384,9 @@ class CooperativeExecutive:
                 continue
             try:
                 state = executor.update(t)
-            except Exception as error:  # the controller broke: report it, keep the rest going
-                self._event("fail", job.node, arm=arm, reason=str(error))
+            except Exception as error:  # the controller broke: stop it, end the job once
+                self._event("fail", job.node, arm=arm, reason=f"the controller raised: {error}")
+                self._drop_broken(arm, t)
                 self._finish_failed(job, str(error))
                 continue
             if state is ExecutionState.DONE:
@@ -389,6 +394,20 @@ class CooperativeExecutive:
             elif state is ExecutionState.FAILED:
                 self._event("fail", job.node, arm=arm, reason=executor.reason)
                 self._finish_failed(job, executor.reason)
+
+    def _drop_broken(self, arm: str, t: float) -> None:
+        """After ``arm``'s controller raised: try to stop it, and give the arm a fresh
+        executor so the broken execution never counts as running again."""
+        try:
+            self.controllers[arm].stop()
+        except Exception as error:
+            self._event("stop_failed", self._job_node(arm), arm=arm, reason=str(error))
+        old = self._executors[arm]
+        self._executors[arm] = SkillExecutor(
+            self.controllers[arm], arm=arm, world=old.world, solve=old.solve, speed=old.speed
+        )
+        del self._jobs[arm]
+        self._at_rest.discard(arm)
 
     def _finished(self, arm: str, job: _Job, t: float) -> None:
         if job.work is Work.RETREAT:
@@ -419,6 +438,8 @@ class CooperativeExecutive:
             self._event("skill_done", job.node, arm=arm, goal_confirmed=verdict)
 
     def _finish_failed(self, job: _Job, reason: str) -> None:
+        if job.work in (Work.DEMO, Work.APPROACH) and job.node is not None:
+            self._next_round[job.node] = self._t + self.params.round_pause  # not at once
         if job.work is not Work.TASK or job.node is None:
             return
         self._request("fail", job.node, reason=reason)
@@ -601,16 +622,17 @@ class CooperativeExecutive:
             return
         plan = self.plans[node]
         score = decision.scores[role].score if role in decision.scores else 0.0
-        self._event("trigger", node, force=round(score, 4), reason=decision.reason)
-        job = self._jobs.get(plan.arm)
-        if job is not None and job.executor.active and job.work is Work.DEMO:
-            job.executor.abort(t)
-        if not self._is_active(plan.arm) and plan.arm not in self._at_rest:
-            self._retreat(plan.arm, node, t)  # out of the way of the student taking it up
         if snapshot_node(self.tree.snapshot(), node)["status"] == Status.CLAIMED.value:
             self._request("start", node)
-        if self._request("complete", node, reason=decision.reason):
-            self._event("complete", node, rounds=self._rounds.get(node, 0))
+        if not self._request("complete", node, reason=decision.reason):
+            return
+        self._event("trigger", node, force=round(score, 4), reason=decision.reason)
+        self._event("complete", node, rounds=self._rounds.get(node, 0))
+        job = self._jobs.get(plan.arm)
+        if job is not None and job.executor.active and job.work is not Work.RETREAT:
+            job.executor.abort(t)  # a round or the approach to one: the student has it now
+        if not self._is_active(plan.arm) and plan.arm not in self._at_rest:
+            self._retreat(plan.arm, node, t)  # out of the way of the student taking it up
 
     # -- the task tree ----------------------------------------------------------------------
 
@@ -619,8 +641,12 @@ class CooperativeExecutive:
         try:
             getattr(self.tree, op)(node, self.agent)
         except TaskTreeError as refused:
-            self._event("refused", node, op=op, error=str(refused))
+            refusal = (op, node, str(refused))
+            if refusal != self._last_refusal:  # the same refusal again says nothing new
+                self._event("refused", node, op=op, error=str(refused))
+            self._last_refusal = refusal
             return False
+        self._last_refusal = None
         if op in ("claim", "release"):
             self._event(op, node, reason=reason)
         return True
