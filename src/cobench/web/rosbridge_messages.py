@@ -1,0 +1,221 @@
+"""The topic table of the rosbridge gateway and the ROS message shapes it speaks.
+
+Bus payloads are JSON bytes (``cobench.runtime.codec``); rosbridge clients see ROS messages as
+JSON objects. This module says which bus topics are bridged, with which ROS type and which
+delivery policy (docs/web.md), and converts between the two:
+
+- ``std_msgs/String``: ``{"data": <the bus payload as text>}``, both ways;
+- ``geometry_msgs/PointStamped``: ``{"header": {"stamp": {"sec", "nanosec"}, "frame_id"},
+  "point": {"x", "y", "z"}}``; extra bus fields (``confidence``, ``stale``) are left out, and a
+  client's message must have exactly these fields, with finite coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+import msgspec
+
+from cobench.runtime.codec import MessageError
+from cobench.runtime.names import check_name
+
+STRING = "std_msgs/String"
+"""A text message: ``{"data": str}``."""
+
+POINT_STAMPED = "geometry_msgs/PointStamped"
+"""A point with a header: ``{"header": {"stamp", "frame_id"}, "point": {"x", "y", "z"}}``."""
+
+_ROS2_TYPE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)/msg/([A-Za-z_][A-Za-z0-9_]*)$")
+
+
+def canonical_type(name: str) -> str:
+    """``pkg/Name`` for both ROS 1 (``std_msgs/String``) and ROS 2 (``std_msgs/msg/String``)."""
+    match = _ROS2_TYPE.match(name.strip())
+    return f"{match[1]}/{match[2]}" if match else name.strip()
+
+
+# -- conversions ---------------------------------------------------------------------------
+
+
+class _Time(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    sec: Annotated[int, msgspec.Meta(ge=-(2**31), lt=2**31)] = 0
+    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=1_000_000_000)] = 0
+
+
+class _Header(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    stamp: _Time = _Time()
+    frame_id: str = "world"
+
+
+class _Point(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    x: float
+    y: float
+    z: float
+
+
+class _PointStamped(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    header: _Header
+    point: _Point
+
+
+class _BusPointStamped(msgspec.Struct, frozen=True):
+    """What a ``PointStamped`` bus payload must hold; other fields (confidence, ...) are left."""
+
+    header: _Header
+    point: _Point
+
+
+class _String(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    data: str
+
+
+_encoder = msgspec.json.Encoder()
+
+
+def _finite_point(point: _Point, where: str) -> None:
+    for axis in ("x", "y", "z"):
+        value = getattr(point, axis)
+        if not math.isfinite(value):
+            raise MessageError(f"{where}: point.{axis} must be a finite number (m), got {value!r}")
+
+
+def _string_to_ros(payload: bytes) -> dict[str, Any]:
+    return {"data": payload.decode("utf-8", errors="replace")}
+
+
+def _string_from_ros(msg: object) -> bytes:
+    try:
+        message = msgspec.convert(msg, _String, strict=True)
+    except msgspec.ValidationError as error:
+        raise MessageError(
+            f'not a std_msgs/String ({error}); expected {{"data": "<text>"}}'
+        ) from None
+    return message.data.encode("utf-8")
+
+
+def _point_stamped_to_ros(payload: bytes) -> dict[str, Any]:
+    try:
+        message = msgspec.json.decode(payload, type=_BusPointStamped)
+    except (msgspec.ValidationError, msgspec.DecodeError) as error:
+        raise MessageError(f"bus payload is not a PointStamped: {error}") from None
+    _finite_point(message.point, "bus payload")
+    return {
+        "header": msgspec.to_builtins(message.header),
+        "point": msgspec.to_builtins(message.point),
+    }
+
+
+_POINT_STAMPED_SHAPE = (
+    '{"header": {"stamp": {"sec": int, "nanosec": int}, "frame_id": str}, '
+    '"point": {"x": float, "y": float, "z": float}}'
+)
+
+
+def _point_stamped_from_ros(msg: object) -> bytes:
+    try:
+        message = msgspec.convert(msg, _PointStamped, strict=True)
+    except msgspec.ValidationError as error:
+        raise MessageError(
+            f"not a geometry_msgs/PointStamped ({error}); expected {_POINT_STAMPED_SHAPE} "
+            "with finite x, y, z"
+        ) from None
+    _finite_point(message.point, "not a geometry_msgs/PointStamped")
+    return _encoder.encode(message)
+
+
+@dataclass(frozen=True, slots=True)
+class _Converter:
+    to_ros: Callable[[bytes], dict[str, Any]]
+    from_ros: Callable[[object], bytes]
+
+
+CONVERTERS: dict[str, _Converter] = {
+    STRING: _Converter(_string_to_ros, _string_from_ros),
+    POINT_STAMPED: _Converter(_point_stamped_to_ros, _point_stamped_from_ros),
+}
+
+
+def to_ros(type: str, payload: bytes) -> dict[str, Any]:
+    """The ROS message (as a JSON object) of a bus payload; ``MessageError`` if it does not fit."""
+    return CONVERTERS[canonical_type(type)].to_ros(payload)
+
+
+def from_ros(type: str, msg: object) -> bytes:
+    """The bus payload of a client's ROS message; ``MessageError`` saying what is expected."""
+    return CONVERTERS[canonical_type(type)].from_ros(msg)
+
+
+# -- the topic table ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class TopicSpec:
+    """One row of the topic table.
+
+    Attributes:
+        name: the topic, or with ``family=True`` the prefix of a family of topics
+            (``/social_force`` stands for every ``/social_force/<agent>``).
+        type: the ROS message type clients see (``std_msgs/String``).
+        reliable: never dropped: a client too slow to take these is disconnected instead
+            (task tree state and events, scenario events); otherwise the topic is visual and a
+            slow client loses its oldest messages.
+        family: ``name`` is a prefix; any valid topic name below it matches.
+        latched: the gateway keeps the last message and gives it to each new subscriber (as a
+            ROS latched / transient-local topic does), so a page opened late still sees the
+            current state.
+    """
+
+    name: str
+    type: str
+    reliable: bool = False
+    family: bool = False
+    latched: bool = False
+
+    def __post_init__(self) -> None:
+        check_name(self.name)
+        if self.latched and self.family:
+            raise ValueError(f"topic family {self.name}/<name> cannot be latched")
+        if canonical_type(self.type) not in CONVERTERS:
+            raise ValueError(
+                f"topic {self.name}: type {self.type!r} is not supported; "
+                f"expected one of {sorted(CONVERTERS)}"
+            )
+
+    def matches(self, topic: str) -> bool:
+        """Whether ``topic`` (already a valid name) is this topic or a member of this family."""
+        if self.family:
+            return topic.startswith(self.name + "/")
+        return topic == self.name
+
+    @property
+    def label(self) -> str:
+        """How the topic is named in messages: ``/social_force/<name>`` for a family."""
+        return f"{self.name}/<name>" if self.family else self.name
+
+
+def find_topic(specs: Iterable[TopicSpec], topic: str) -> TopicSpec | None:
+    """The row of ``specs`` that ``topic`` belongs to, if any."""
+    for spec in specs:
+        if spec.matches(topic):
+            return spec
+    return None
+
+
+DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
+    TopicSpec("/task_tree/state", STRING, reliable=True, latched=True),
+    TopicSpec("/task_tree/events", STRING, reliable=True),
+    TopicSpec("/hand/position", POINT_STAMPED),
+    TopicSpec("/social_force", STRING, family=True),
+    TopicSpec("/planner/decision", STRING),
+    TopicSpec("/workbench/state", STRING),
+    TopicSpec("/scenario/events", STRING, reliable=True),
+    TopicSpec("/kinect/points", STRING),
+)
+"""The topics bridged from the bus to clients (docs/web.md)."""
+
+CLIENT_TOPICS: tuple[TopicSpec, ...] = (TopicSpec("/hand/command", POINT_STAMPED),)
+"""The topics clients may publish to: the virtual hand, dragged in the browser."""
