@@ -10,6 +10,10 @@ from cobench import __version__
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if not args.terminal:
+        from cobench.web.demo_cli import run_demo
+
+        return run_demo(args)
     tty = sys.stdout.isatty()
     fancy = tty and not args.plain
     try:
@@ -49,16 +53,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     demo = commands.add_parser(
         "demo",
-        help="the simulated workbench doing the construction task, live in the terminal",
-        description="Simulates the workbench (MuJoCo): a scripted human pushes the blue base "
-        "against the green one, the left arm places the red piece across them, and the view "
-        "shows the table, the hand's social force and the task's predicates. Exit 0 when the "
-        "structure is built. --view hand shows the social force of a scripted hand alone.",
+        help="the collaborative workbench in the browser (http://127.0.0.1:8080)",
+        description="Runs everything in one process: the simulated workbench (MuJoCo) playing "
+        "the mode's scenario in real time with the planner in charge, the task tree manager, "
+        "the skill-training service, the rosbridge gateway (ws://127.0.0.1:9090/) and the "
+        "pages: task tree, live workbench with the social force field, skill training, "
+        "virtual Kinect. --human remote lets you be the human by dragging the hand. "
+        "--terminal shows the scripted build in the terminal instead (exit 0 once built; "
+        "--view hand: the social force of a scripted hand alone).",
+    )
+    from cobench.web.demo_cli import add_arguments as add_web_arguments
+
+    add_web_arguments(demo)
+    demo.add_argument(
+        "--terminal", action="store_true", help="the terminal view instead of the web demo"
     )
     demo.add_argument(
-        "--view", choices=["workbench", "hand"], default="workbench", help="what to show"
+        "--view",
+        choices=["workbench", "hand"],
+        default="workbench",
+        help="--terminal: what to show",
     )
-    demo.add_argument("--seed", type=int, default=0, help="seed of the tracker noise (default 0)")
+    demo.add_argument("--seed", type=int, default=0, help="the episode's seed (default 0)")
     demo.add_argument(
         "--speed", type=float, default=1.0, help="1 = real time, 0 = as fast as possible"
     )

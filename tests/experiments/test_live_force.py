@@ -46,7 +46,18 @@ def test_real_time_playback_sleeps_for_the_length_of_the_motion() -> None:
 def test_cobench_demo_command_prints_the_view() -> None:
     env = {**os.environ, "PYTHONWARNINGS": "error"}
     result = subprocess.run(
-        [sys.executable, "-m", "cobench", "demo", "--view", "hand", "--speed", "0", "--plain"],
+        [
+            sys.executable,
+            "-m",
+            "cobench",
+            "demo",
+            "--terminal",
+            "--view",
+            "hand",
+            "--speed",
+            "0",
+            "--plain",
+        ],
         capture_output=True,
         text=True,
         timeout=120,

@@ -32,7 +32,7 @@ def test_the_demo_builds_the_structure_and_shows_the_force_of_the_hand() -> None
 def test_cobench_demo_exits_zero_once_built() -> None:
     env = {**os.environ, "PYTHONWARNINGS": "error"}
     result = subprocess.run(
-        [sys.executable, "-m", "cobench", "demo", "--speed", "0", "--plain"],
+        [sys.executable, "-m", "cobench", "demo", "--terminal", "--speed", "0", "--plain"],
         capture_output=True,
         text=True,
         timeout=300,

@@ -1,0 +1,220 @@
+"""``cobench demo``: everything in one process, with the UI in the browser.
+
+``DemoServer`` puts on one in-process bus: the task tree manager (its SQLite file in the
+per-user data directory), the simulated workbench playing a scenario in real time with the
+planner in the chosen mode and the scripted human or a person at the browser
+(:class:`~cobench.web.live.LiveDemo`), the skill-training service on a bench of its own, the
+rosbridge v2 gateway (``ws://127.0.0.1:9090/``) and the pages (``http://127.0.0.1:8080/``).
+With ``task`` set it runs the tablet alone: the manager for that task, the gateway and the
+pages, no simulation (a study with real arms, or a task of your own).
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cobench.runtime.bus import InProcessBus
+from cobench.runtime.tasktree.manager import TaskTreeManager
+from cobench.runtime.tasktree.store import TaskStore
+from cobench.tasks import load_task_definition
+from cobench.web.live import LiveDemo, LiveOptions, demo_database, layout_message
+
+log = logging.getLogger(__name__)
+
+DEFAULT_PORT = 8080
+DEFAULT_ROSBRIDGE_PORT = 9090
+HOST = "127.0.0.1"
+
+
+@dataclass(frozen=True, slots=True)
+class DemoOptions:
+    """What ``cobench demo`` runs.
+
+    Attributes:
+        mode, scenario, human, seed, speed: the live episode (see :class:`LiveOptions`).
+        port: the UI's port (0: any free one).
+        rosbridge_port: the rosbridge WebSocket's port (0: any free one).
+        database: the task tree manager's SQLite file (default: the per-user data
+            directory's ``demo/construction.taskdb``, started afresh each run).
+        task: a task definition file: run the tablet for it alone, without a simulation.
+        library: the skill library the training page saves to (default: the per-user one).
+        kinect: publish the virtual Kinect's point cloud.
+    """
+
+    mode: str = "peer"
+    scenario: str | None = None
+    human: str = "scripted"
+    seed: int = 0
+    speed: float = 1.0
+    port: int = DEFAULT_PORT
+    rosbridge_port: int = DEFAULT_ROSBRIDGE_PORT
+    database: Path | None = None
+    task: Path | None = None
+    library: Path | None = None
+    kinect: bool = True
+    live: LiveOptions = field(init=False)
+
+    def __post_init__(self) -> None:
+        for name in ("port", "rosbridge_port"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 65535:
+                raise ValueError(f"{name} must be a port number (0-65535), got {value!r}")
+        options = LiveOptions(
+            mode=self.mode,
+            scenario=self.scenario,
+            human=self.human,
+            seed=self.seed,
+            speed=self.speed,
+            kinect=self.kinect,
+        )
+        object.__setattr__(self, "live", options)
+
+
+class DemoServer:
+    """Runs a demo (see the module doc); ``start()``, then ``url`` / ``rosbridge_url``."""
+
+    def __init__(self, options: DemoOptions) -> None:
+        self.options = options
+        self.bus = InProcessBus()
+        self.live: LiveDemo | None = None
+        self.manager: TaskTreeManager | None = None
+        self._store: TaskStore | None = None
+        self._parts: list[Any] = []
+        self._uvicorn: Any = None
+        self._ui_thread: threading.Thread | None = None
+        self._ui_port = 0
+        self.rosbridge: Any = None
+        self.training: Any = None
+
+    @property
+    def url(self) -> str:
+        """The UI's address."""
+        return f"http://{HOST}:{self._ui_port}/"
+
+    @property
+    def rosbridge_url(self) -> str:
+        """The rosbridge WebSocket's address."""
+        return f"ws://{HOST}:{self.rosbridge.port}/"
+
+    def start(self) -> DemoServer:
+        """Start everything; on failure stop what had started and raise."""
+        try:
+            self._start()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _start(self) -> None:
+        from cobench.skills.library import SkillLibrary, default_library
+        from cobench.web.app import AppSettings, create_app
+        from cobench.web.rosbridge import (
+            DEFAULT_SERVICES,
+            DEFAULT_TOPICS,
+            STRING,
+            RosbridgeGateway,
+            TopicSpec,
+        )
+        from cobench.web.rosbridge_server import RosbridgeServer
+        from cobench.web.training import SERVICES as TRAINING_SERVICES
+        from cobench.web.training import STATE_TOPIC as TRAINING_STATE
+        from cobench.web.training import TrainingService
+
+        options = self.options
+        gateway = RosbridgeGateway(
+            self.bus,
+            topics=(*DEFAULT_TOPICS, TopicSpec(TRAINING_STATE, STRING)),
+            services=(*DEFAULT_SERVICES, *TRAINING_SERVICES),
+        )
+        self._parts.append(gateway)
+        self.rosbridge = RosbridgeServer(gateway, host=HOST, port=options.rosbridge_port).start()
+        library = default_library() if options.library is None else SkillLibrary(options.library)
+        self.training = TrainingService(self.bus, library)
+        if options.task is not None:
+            definition = load_task_definition(options.task)
+            database = options.database or demo_database().with_name(f"{definition.name}.taskdb")
+            database.unlink(missing_ok=True)
+            self._store = TaskStore(database)
+            self.manager = TaskTreeManager(definition, self._store, self.bus).start()
+            mode = scenario = human = None
+        else:
+            database = options.database or demo_database()
+            self.live = LiveDemo(options.live, self.bus, database).start()
+            mode = options.live.mode
+            scenario, human = options.live.scenario, options.live.human
+        settings = AppSettings(
+            rosbridge_port=self.rosbridge.port,
+            mode=mode,
+            scenario=scenario,
+            human=human,
+            layout=layout_message(),
+        )
+        self._serve_ui(create_app(settings))
+
+    def _serve_ui(self, app: Any) -> None:
+        import uvicorn
+
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind((HOST, self.options.port))
+        except OSError as error:
+            sock.close()
+            raise OSError(
+                f"cannot serve the UI on {HOST}:{self.options.port} ({error.strerror}); "
+                "is another demo running? Pick another with --port"
+            ) from None
+        self._ui_port = sock.getsockname()[1]
+        config = uvicorn.Config(app, log_level="warning", lifespan="off", ws="none")
+        server = uvicorn.Server(config)
+        self._uvicorn = server
+        self._ui_thread = threading.Thread(
+            target=server.run, kwargs={"sockets": [sock]}, name="cobench-ui", daemon=True
+        )
+        self._ui_thread.start()
+        self._ui_socket = sock
+        for _ in range(200):
+            if server.started or not self._ui_thread.is_alive():
+                break
+            threading.Event().wait(0.025)
+        if not server.started:
+            raise RuntimeError("the UI server did not start")
+
+    def stop(self) -> None:
+        """Stop everything that was started, in reverse order."""
+        if self._uvicorn is not None:
+            self._uvicorn.should_exit = True
+            if self._ui_thread is not None:
+                self._ui_thread.join(timeout=10)
+            self._ui_socket.close()
+            self._uvicorn = None
+        if self.live is not None:
+            self.live.stop()
+            self.live = None
+        if self.manager is not None:
+            self.manager.stop()
+            self.manager = None
+        if self._store is not None:
+            self._store.close()
+            self._store = None
+        if self.training is not None:
+            self.training.close()
+            self.training = None
+        if self.rosbridge is not None:
+            self.rosbridge.stop()
+            self.rosbridge = None
+        for part in reversed(self._parts):
+            part.close()
+        self._parts = []
+        self.bus.close()
+
+    def __enter__(self) -> DemoServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

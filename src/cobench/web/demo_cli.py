@@ -1,0 +1,104 @@
+"""``cobench demo`` (the web demo, the default): start a :class:`DemoServer`, print where the UI
+is, open it in a browser unless ``--headless``, and run until Ctrl-C or SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+
+def add_arguments(demo: argparse.ArgumentParser) -> None:
+    """The web demo's options (``--terminal`` keeps the terminal view's own)."""
+    demo.add_argument(
+        "--mode",
+        choices=["student", "peer", "instructor"],
+        default="peer",
+        help="the robot's behaviour (default peer)",
+    )
+    demo.add_argument(
+        "--scenario",
+        choices=["fig4", "fig5", "fig6"],
+        help="the scenario played (default: the mode's: fig4, fig5, fig6)",
+    )
+    demo.add_argument(
+        "--human",
+        choices=["scripted", "remote"],
+        default="scripted",
+        help="scripted: the scenario's human; remote: you, dragging the hand in the browser",
+    )
+    demo.add_argument("--port", type=int, default=8080, help="the UI's port (default 8080)")
+    demo.add_argument(
+        "--rosbridge-port", type=int, default=9090, help="the rosbridge port (default 9090)"
+    )
+    demo.add_argument("--headless", action="store_true", help="do not open a browser")
+    demo.add_argument(
+        "--task", type=Path, help="a task definition: the tablet alone, without a simulation"
+    )
+    demo.add_argument("--library", type=Path, help="the training page's skill library")
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Run the web demo until interrupted; 0 on a clean stop, 2 on bad options."""
+    from cobench.web.demo import DemoOptions, DemoServer
+
+    speed = 1.0 if args.speed == 0 else args.speed
+    try:
+        options = DemoOptions(
+            mode=args.mode,
+            scenario=args.scenario,
+            human=args.human,
+            seed=args.seed,
+            speed=speed,
+            port=args.port,
+            rosbridge_port=args.rosbridge_port,
+            task=args.task,
+            library=args.library,
+        )
+    except ValueError as error:
+        print(f"cobench demo: {error}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    previous = _on_signals(lambda *_: stop.set())
+    try:
+        try:
+            server = DemoServer(options).start()
+        except (OSError, ValueError) as error:
+            print(f"cobench demo: {error}", file=sys.stderr)
+            return 2
+        try:
+            what = "the tablet" if options.task else f"{options.live.scenario} ({options.mode})"
+            print(f"cobench demo: {what} at {server.url}", flush=True)
+            print(f"cobench demo: rosbridge at {server.rosbridge_url}", flush=True)
+            print("cobench demo: Ctrl-C to stop", flush=True)
+            if not args.headless:
+                import webbrowser
+
+                webbrowser.open(server.url + "workbench")
+            while not stop.wait(0.5):
+                if server.live is not None and server.live.error is not None:
+                    print(
+                        f"cobench demo: the simulation stopped: {server.live.error}",
+                        file=sys.stderr,
+                    )
+                    return 1
+        finally:
+            server.stop()
+    finally:
+        _restore(previous)
+    return 0
+
+
+def _on_signals(handler: Any) -> dict[int, Any]:
+    previous: dict[int, Any] = {}
+    for number in (signal.SIGINT, signal.SIGTERM):
+        previous[number] = signal.signal(number, handler)
+    return previous
+
+
+def _restore(previous: dict[int, Any]) -> None:
+    for number, handler in previous.items():
+        signal.signal(number, handler)
