@@ -1,23 +1,35 @@
 #!/usr/bin/env bash
-# System libraries the simulator's offscreen rendering needs, and the Chromium the browser
-# tests drive (Playwright with executable_path=/usr/bin/chromium; never a downloaded browser).
-# Debian/Ubuntu package names.
+# System packages (Debian names): the OpenGL libraries the simulator's offscreen rendering
+# needs, and the Chromium the browser tests drive (Playwright with
+# executable_path=/usr/bin/chromium; never a downloaded browser).
 # Installed with apt-get when run as root; otherwise prints what to install. Idempotent.
+# A browser that cannot be installed (another distribution's package name) is reported and
+# does not stop the install: only the browser tests need it, and they say so when it is missing.
 set -euo pipefail
-packages=(libegl1 libgl1-mesa-dri libosmesa6 chromium)
-missing=()
-for p in "${packages[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-[ ${#missing[@]} -eq 0 ] && exit 0
+required=(libegl1 libgl1-mesa-dri libosmesa6)
+optional=(chromium)
+missing() {
+    for p in "$@"; do
+        dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || echo "$p"
+    done
+}
+need=($(missing "${required[@]}"))
+want=($(missing "${optional[@]}"))
+[ ${#need[@]} -eq 0 ] && [ ${#want[@]} -eq 0 ] && exit 0
 if ! command -v apt-get >/dev/null 2>&1; then
-    echo "cobench: install the OpenGL libraries for offscreen rendering (EGL or OSMesa) and Chromium for the browser tests: ${missing[*]}" >&2
+    echo "cobench: install the OpenGL libraries for offscreen rendering (EGL or OSMesa) and Chromium for the browser tests: ${need[*]} ${want[*]}" >&2
     exit 0
 fi
 if [ "$(id -u)" -ne 0 ]; then
-    echo "cobench: camera rendering and the browser tests need: sudo apt-get install -y ${missing[*]}" >&2
+    echo "cobench: camera rendering and the browser tests need: sudo apt-get install -y ${need[*]} ${want[*]}" >&2
     exit 0
 fi
 export DEBIAN_FRONTEND=noninteractive
 apt-get update -qq
-apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+if [ ${#need[@]} -gt 0 ]; then
+    apt-get install -y -qq --no-install-recommends "${need[@]}" >/dev/null
+fi
+if [ ${#want[@]} -gt 0 ]; then
+    apt-get install -y -qq --no-install-recommends "${want[@]}" >/dev/null ||
+        echo "cobench: could not install ${want[*]}; the browser tests need /usr/bin/chromium" >&2
+fi

@@ -23,7 +23,6 @@ from conftest import DemoFactory, Tab, wait_until
 from cobench.runtime.codec import decode
 from cobench.sim import layout
 from cobench.socialforce.ellipse import Ellipse
-from cobench.web.app import STATIC_DIR
 from cobench.web.demo import DemoServer
 from cobench.web.live import HAND_COMMAND_TOPIC, layout_message
 
@@ -78,7 +77,7 @@ def test_the_app_serves_pages_config_layout_and_strict_headers(start_demo: DemoF
         assert "'unsafe-inline'" not in csp
         assert headers["x-content-type-options"] == "nosniff"
     status, headers, _ = get(server.url + "training")
-    assert status == (200 if (STATIC_DIR / "training.html").is_file() else 404)
+    assert status == 200
     assert get(server.url + "static/nothing.js")[0] == 404
 
 
@@ -98,8 +97,6 @@ def test_every_page_loads_without_console_errors(
     name: str, module_demo: DemoServer, open_tab: OpenTab, tmp_path: Path
 ) -> None:
     path, ready = PAGES[name]
-    if name == "training" and not (STATIC_DIR / "training.html").is_file():
-        pytest.skip("the skill training page is not shipped yet")
     tab = open_tab(module_demo.url + path)
     page = tab.page
     page.wait_for_selector(ready, state="attached", timeout=15_000)
@@ -377,8 +374,8 @@ def test_a_touch_drag_publishes_the_hand_at_most_30_hz(
 def test_the_workbench_draws_new_state_at_20_hz_or_more(
     start_demo: DemoFactory, open_tab: OpenTab, tmp_path: Path
 ) -> None:
-    # the Kinect view has a page of its own; without it the loop renders nothing, as with
-    # the workbench page alone
+    # measured without the Kinect's renders (about 50 ms each, once a second, on the loop's
+    # thread), which a 2-core CI machine running the browser too cannot always absorb
     server = start_demo(mode="peer", human="scripted", kinect=False)
     tab = open_tab(server.url + "workbench")
     page = tab.page

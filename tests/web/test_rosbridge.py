@@ -707,3 +707,30 @@ def test_the_server_is_an_async_context_manager(gateway: RosbridgeGateway) -> No
             return server.port
 
     assert asyncio.run(main()) > 0
+
+
+# -- found in review ------------------------------------------------------------------------
+
+
+def test_pages_from_other_origins_may_not_connect(gateway: RosbridgeGateway) -> None:
+    """Any page the user visits may try ws://127.0.0.1:9090/: only the UI's origin gets in."""
+    ui = "http://127.0.0.1:8080"
+    with RosbridgeServer(gateway, port=0, allowed_origins=[ui]) as server:
+        with pytest.raises(InvalidStatus) as refused:
+            connect(server.url, origin="http://evil.example", open_timeout=DEADLINE)  # type: ignore[arg-type]
+        assert refused.value.response.status_code == 403
+        with connect(server.url, origin=ui, open_timeout=DEADLINE) as page:  # type: ignore[arg-type]
+            page.send(json.dumps({"op": "call_service", "service": "/nope", "id": "x"}))
+            assert json.loads(page.recv(timeout=DEADLINE))["id"] == "x"
+        with connect(server.url, open_timeout=DEADLINE):  # roslibpy and friends send no Origin
+            pass
+
+
+def test_an_absurd_number_is_refused_with_a_status_and_the_connection_stays(raw: Raw) -> None:
+    raw.send('{"op": "subscribe", "topic": "/hand/position", "throttle_rate": 1' + "0" * 400 + "}")
+    status = raw.recv_op("status")
+    assert status["level"] == "error"
+    assert "throttle_rate" in status["msg"]
+    raw.send({"op": "subscribe", "topic": "/hand/position", "id": "ok"})
+    raw.send({"op": "bogus", "id": "still-open"})
+    assert raw.recv_op("status")["id"] == "still-open"

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request, Response
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 STATIC_DIR = Path(__file__).parent / "static"
@@ -139,11 +139,5 @@ def _page_handler(filename: str) -> Callable[[], Response]:
 
 
 def _page(filename: str) -> Response:
-    """A page file, or a plain 404 page when it is not shipped (training, while unwritten)."""
-    path = STATIC_DIR / filename
-    if not path.is_file():
-        return HTMLResponse(
-            "<!doctype html><title>Not available</title><p>This page is not available.</p>",
-            status_code=404,
-        )
-    return FileResponse(path, media_type="text/html; charset=utf-8")
+    """A page file of ``STATIC_DIR``."""
+    return FileResponse(STATIC_DIR / filename, media_type="text/html; charset=utf-8")

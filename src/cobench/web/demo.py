@@ -30,6 +30,14 @@ DEFAULT_PORT = 8080
 DEFAULT_ROSBRIDGE_PORT = 9090
 HOST = "127.0.0.1"
 
+SEND_BUFFER = 64 * 1024
+"""Kernel send buffer per rosbridge connection (bytes): small, so a stalled page's backlog
+stays in the gateway's queues, where old visual messages are dropped, not in the kernel."""
+
+SERVICE_TIMEOUT = 180.0
+"""Seconds a rosbridge service call may take: playing a skill on the training bench waits
+for the play (the training page waits as long)."""
+
 
 @dataclass(frozen=True, slots=True)
 class DemoOptions:
@@ -40,8 +48,11 @@ class DemoOptions:
         port: the UI's port (0: any free one).
         rosbridge_port: the rosbridge WebSocket's port (0: any free one).
         database: the task tree manager's SQLite file (default: the per-user data
-            directory's ``demo/construction.taskdb``, started afresh each run).
-        task: a task definition file: run the tablet for it alone, without a simulation.
+            directory's ``demo/construction.taskdb``, started afresh each run of the
+            simulated demo).
+        task: a task definition file: run the tablet for it alone, without a simulation; its
+            database (default ``demo/<task>.taskdb``) is kept, so the task resumes where it
+            was and its event log stays whole.
         library: the skill library the training page saves to (default: the per-user one).
         kinect: publish the virtual Kinect's point cloud.
     """
@@ -88,6 +99,7 @@ class DemoServer:
         self._uvicorn: Any = None
         self._ui_thread: threading.Thread | None = None
         self._ui_port = 0
+        self._ui_socket: socket.socket | None = None
         self.rosbridge: Any = None
         self.training: Any = None
 
@@ -126,19 +138,28 @@ class DemoServer:
         from cobench.web.training import TrainingService
 
         options = self.options
+        ui_socket = self._bind_ui()
         gateway = RosbridgeGateway(
             self.bus,
             topics=(*DEFAULT_TOPICS, TopicSpec(TRAINING_STATE, STRING)),
             services=(*DEFAULT_SERVICES, *TRAINING_SERVICES),
+            service_timeout=SERVICE_TIMEOUT,
         )
         self._parts.append(gateway)
-        self.rosbridge = RosbridgeServer(gateway, host=HOST, port=options.rosbridge_port).start()
+        self.rosbridge = RosbridgeServer(
+            gateway,
+            host=HOST,
+            port=options.rosbridge_port,
+            socket_send_buffer=SEND_BUFFER,
+            allowed_origins=(f"http://{HOST}:{self._ui_port}", f"http://localhost:{self._ui_port}"),
+        ).start()
         library = default_library() if options.library is None else SkillLibrary(options.library)
         self.training = TrainingService(self.bus, library)
         if options.task is not None:
+            # the tablet for a study: the manager resumes the task as last acknowledged, so
+            # a restart loses nothing and the event log stays whole
             definition = load_task_definition(options.task)
             database = options.database or demo_database().with_name(f"{definition.name}.taskdb")
-            database.unlink(missing_ok=True)
             self._store = TaskStore(database)
             self.manager = TaskTreeManager(definition, self._store, self.bus).start()
             mode = scenario = human = None
@@ -154,11 +175,11 @@ class DemoServer:
             human=human,
             layout=layout_message(),
         )
-        self._serve_ui(create_app(settings))
+        self._serve_ui(create_app(settings), ui_socket)
 
-    def _serve_ui(self, app: Any) -> None:
-        import uvicorn
-
+    def _bind_ui(self) -> socket.socket:
+        """The UI's listening socket, bound first: the rosbridge server admits pages from
+        its origin only, so the UI's port must be known before it starts."""
         sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -169,7 +190,13 @@ class DemoServer:
                 f"cannot serve the UI on {HOST}:{self.options.port} ({error.strerror}); "
                 "is another demo running? Pick another with --port"
             ) from None
+        self._ui_socket = sock
         self._ui_port = sock.getsockname()[1]
+        return sock
+
+    def _serve_ui(self, app: Any, sock: socket.socket) -> None:
+        import uvicorn
+
         config = uvicorn.Config(app, log_level="warning", lifespan="off", ws="none")
         server = uvicorn.Server(config)
         self._uvicorn = server
@@ -177,7 +204,6 @@ class DemoServer:
             target=server.run, kwargs={"sockets": [sock]}, name="cobench-ui", daemon=True
         )
         self._ui_thread.start()
-        self._ui_socket = sock
         for _ in range(200):
             if server.started or not self._ui_thread.is_alive():
                 break
@@ -186,32 +212,37 @@ class DemoServer:
             raise RuntimeError("the UI server did not start")
 
     def stop(self) -> None:
-        """Stop everything that was started, in reverse order."""
+        """Stop everything that was started, in reverse order; a step that fails is logged
+        and the others still run."""
+        steps: list[tuple[str, Any]] = [("the UI server", self._stop_ui)]
+        for what, part, action in (
+            ("the live episode", self.live, "stop"),
+            ("the task tree manager", self.manager, "stop"),
+            ("the task store", self._store, "close"),
+            ("the training service", self.training, "close"),
+            ("the rosbridge server", self.rosbridge, "stop"),
+            *(("the gateway", gateway, "close") for gateway in reversed(self._parts)),
+            ("the bus", self.bus, "close"),
+        ):
+            if part is not None:
+                steps.append((what, getattr(part, action)))
+        for what, step in steps:
+            try:
+                step()
+            except Exception:
+                log.exception("cobench demo: could not stop %s", what)
+        self.live = self.manager = self._store = self.training = self.rosbridge = None
+        self._parts = []
+
+    def _stop_ui(self) -> None:
         if self._uvicorn is not None:
             self._uvicorn.should_exit = True
             if self._ui_thread is not None:
                 self._ui_thread.join(timeout=10)
-            self._ui_socket.close()
             self._uvicorn = None
-        if self.live is not None:
-            self.live.stop()
-            self.live = None
-        if self.manager is not None:
-            self.manager.stop()
-            self.manager = None
-        if self._store is not None:
-            self._store.close()
-            self._store = None
-        if self.training is not None:
-            self.training.close()
-            self.training = None
-        if self.rosbridge is not None:
-            self.rosbridge.stop()
-            self.rosbridge = None
-        for part in reversed(self._parts):
-            part.close()
-        self._parts = []
-        self.bus.close()
+        if self._ui_socket is not None:
+            self._ui_socket.close()
+            self._ui_socket = None
 
     def __enter__(self) -> DemoServer:
         return self.start()

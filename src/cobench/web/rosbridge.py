@@ -317,6 +317,9 @@ class RosbridgeGateway:
             handler(session, message, request_id)
         except _Refused as refusal:
             self._status(session, refusal.level, str(refusal), request_id)
+        except Exception as error:  # a message we did not foresee: say so, keep the connection
+            log.exception("rosbridge: could not handle a message from %s", session.peer)
+            self._status(session, "error", f"the message could not be handled: {error}", request_id)
 
     def _status(self, session: ClientSession, level: str, text: str, request_id: RequestId) -> None:
         if STATUS_LEVELS[level] < session.status_level:
@@ -590,12 +593,18 @@ def _text(message: dict[str, Any], field: str, op: str, expected: str) -> str:
     return value
 
 
+MAX_COUNT = 2**31 - 1
+"""The largest ``throttle_rate`` or ``queue_length`` a client may ask for."""
+
+
 def _count(message: dict[str, Any], field: str, op: str, unit: str) -> int:
     value = message.get(field)
     if value is None:
         return 0
-    if not isinstance(value, int) or isinstance(value, bool) or value < 0:
-        raise _Refused(f"{op}: '{field}' must be a whole number of {unit} >= 0, got {value!r}")
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_COUNT:
+        raise _Refused(
+            f"{op}: '{field}' must be a whole number of {unit} in [0, {MAX_COUNT}], got {value!r}"
+        )
     return value
 
 

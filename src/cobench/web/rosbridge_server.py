@@ -19,6 +19,7 @@ import hmac
 import logging
 import socket
 import threading
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from typing import TYPE_CHECKING
@@ -72,6 +73,10 @@ class RosbridgeServer:
             visual messages are dropped oldest first, instead of in the kernel.
         ping_interval: seconds between keepalive pings (None: none); a client that stops
             answering is disconnected.
+        allowed_origins: the web origins (``http://127.0.0.1:8080``) whose pages may
+            connect. A browser always sends its page's ``Origin``, and any page may try to
+            open a WebSocket to loopback, so requests with any other ``Origin`` are refused
+            (403); clients that are not browsers (roslibpy) send none and are let in.
         batch: messages a sender takes from its client's queue at a time.
 
     Raises:
@@ -90,6 +95,7 @@ class RosbridgeServer:
         socket_send_buffer: int | None = None,
         ping_interval: float | None = 20.0,
         batch: int = 64,
+        allowed_origins: Iterable[str] = (),
     ) -> None:
         if not is_loopback(f"tcp/{host}:{port}") and token is None:
             raise EndpointError(
@@ -109,6 +115,7 @@ class RosbridgeServer:
         self.socket_send_buffer = socket_send_buffer
         self.ping_interval = ping_interval
         self.batch = batch
+        self.allowed_origins = frozenset(allowed_origins)
         self._requested_port = port
         self._port: int | None = None
         self._thread: threading.Thread | None = None
@@ -240,6 +247,15 @@ class RosbridgeServer:
         if self.gateway.closed:
             return connection.respond(
                 HTTPStatus.SERVICE_UNAVAILABLE, "the rosbridge gateway is closed\n"
+            )
+        origin = request.headers.get("Origin")
+        if origin is not None and origin not in self.allowed_origins:
+            # browsers let any page open a WebSocket to 127.0.0.1: only the UI's own pages
+            # (and clients that are not browsers, which send no Origin) may drive the robot
+            return connection.respond(
+                HTTPStatus.FORBIDDEN,
+                f"pages from {origin} may not connect to this rosbridge server; only "
+                f"{sorted(self.allowed_origins) or 'clients that send no Origin'} may\n",
             )
         if self.token is not None and not _token_ok(self.token, url.query, request.headers):
             return connection.respond(

@@ -151,6 +151,12 @@ async function adjust(op, node) {
 
 const { ros } = await start();
 
+// A reconnection may reach a demo started afresh, whose versions begin again at 0: forget
+// the old tree and take the latched snapshot the gateway sends.
+ros.on("connection", () => {
+  snapshot = null;
+});
+
 ros.subscribe("/task_tree/state", "std_msgs/String", (msg) => {
   const data = parseData(msg);
   if (!data || !data.root) return;
