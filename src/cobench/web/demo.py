@@ -55,6 +55,7 @@ class DemoOptions:
             was and its event log stays whole.
         library: the skill library the training page saves to (default: the per-user one).
         kinect: publish the virtual Kinect's point cloud.
+        record: an MCAP file to record the live episode's topics to (not with ``task``).
     """
 
     mode: str = "peer"
@@ -68,6 +69,7 @@ class DemoOptions:
     task: Path | None = None
     library: Path | None = None
     kinect: bool = True
+    record: Path | None = None
     live: LiveOptions = field(init=False)
 
     def __post_init__(self) -> None:
@@ -84,6 +86,15 @@ class DemoOptions:
             kinect=self.kinect,
         )
         object.__setattr__(self, "live", options)
+        if self.record is not None:
+            if self.task is not None:
+                raise ValueError("record applies to the simulated demo, not to a task's tablet")
+            from cobench.runtime.recording import RecordingError, check_output
+
+            try:  # a bad path fails here, before anything starts
+                check_output(self.record)
+            except RecordingError as error:
+                raise ValueError(str(error)) from None
 
 
 class DemoServer:
@@ -165,7 +176,8 @@ class DemoServer:
             mode = scenario = human = None
         else:
             database = options.database or demo_database()
-            self.live = LiveDemo(options.live, self.bus, database).start()
+            self.live = LiveDemo(options.live, self.bus, database, record=options.record)
+            self.live.start()
             mode = options.live.mode
             scenario, human = options.live.scenario, options.live.human
         settings = AppSettings(

@@ -39,6 +39,13 @@ def add_arguments(demo: argparse.ArgumentParser) -> None:
         "--task", type=Path, help="a task definition: the tablet alone, without a simulation"
     )
     demo.add_argument("--library", type=Path, help="the training page's skill library")
+    demo.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record every topic of the live episode to an MCAP file (simulated time; "
+        "cobench replay reproduces its decisions)",
+    )
 
 
 def run_demo(args: argparse.Namespace) -> int:
@@ -57,6 +64,7 @@ def run_demo(args: argparse.Namespace) -> int:
             rosbridge_port=args.rosbridge_port,
             task=args.task,
             library=args.library,
+            record=args.record,
         )
     except ValueError as error:
         print(f"cobench demo: {error}", file=sys.stderr)
@@ -64,9 +72,11 @@ def run_demo(args: argparse.Namespace) -> int:
     stop = threading.Event()
     previous = _on_signals(lambda *_: stop.set())
     try:
+        from cobench.runtime.recording import RecordingError
+
         try:
             server = DemoServer(options).start()
-        except (OSError, ValueError) as error:
+        except (OSError, ValueError, RecordingError) as error:
             print(f"cobench demo: {error}", file=sys.stderr)
             return 2
         try:
@@ -87,6 +97,8 @@ def run_demo(args: argparse.Namespace) -> int:
                     return 1
         finally:
             server.stop()
+            if options.record is not None:
+                print(f"cobench demo: recorded to {options.record}", flush=True)
     finally:
         _restore(previous)
     return 0

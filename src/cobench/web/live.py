@@ -1,7 +1,9 @@
 """The live demo: one scenario episode stepped in real time, published on the bus.
 
 ``LiveDemo`` runs an :class:`~cobench.experiments.scenarios.runner.Episode` in a thread,
-paced to the wall clock (``speed`` times real time), and publishes what the UI shows:
+paced to the wall clock (``speed`` times real time), and publishes what the UI shows
+(:class:`~cobench.runtime.recording.publisher.EpisodePublisher`, shared with a recorded
+``cobench run``):
 
 - ``/workbench/state`` (25 Hz, lossy): time, blocks, arms (link origins, TCP, moving), hand;
 - ``/social_force/human`` (25 Hz, lossy): the hand's ellipse (``Ellipse.to_dict()``);
@@ -16,44 +18,65 @@ drag moves the hand. The task tree manager serves ``/task_tree/adjust`` on the s
 and publishes ``/task_tree/state`` and ``/task_tree/events`` itself.
 
 Publishing never waits for a subscriber: the bus callbacks of the web gateway only enqueue.
+With ``record``, every topic also goes to an MCAP file (``McapRecorder``; the visual streams
+may be dropped from if the writer falls behind, nothing else is), and each decision comes with
+its ``/planner/observation`` for ``cobench replay``.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cobench.experiments.scenarios.config import MODE_SCENARIOS, SCENARIOS, Policy, ScenarioConfig
 from cobench.experiments.scenarios.runner import TASK, Episode
 from cobench.planning import Mode
 from cobench.runtime.bus import Bus, Subscription
-from cobench.runtime.codec import MessageError, decode, encode
-from cobench.runtime.nodes.messages import HAND_TOPIC, Time
+from cobench.runtime.codec import MessageError, decode
+from cobench.runtime.nodes.messages import HAND_TOPIC
+from cobench.runtime.recording import McapRecorder
+from cobench.runtime.recording.publisher import (
+    KINECT_PERIOD,
+    KINECT_POINTS,
+    STATE_PERIOD,
+    EpisodePublisher,
+)
+from cobench.runtime.recording.topics import (
+    DECISION_TOPIC,
+    EPISODE_TOPICS,
+    EVENTS_TOPIC,
+    FORCE_TOPIC,
+    HAND_COMMAND_TOPIC,
+    KINECT_TOPIC,
+    OBSERVATION_TOPIC,
+    WORKBENCH_TOPIC,
+    is_lossy,
+)
 from cobench.sim import layout
 
+__all__ = [
+    "DECISION_TOPIC",
+    "EVENTS_TOPIC",
+    "FORCE_TOPIC",
+    "HAND_COMMAND_TOPIC",
+    "HAND_TOPIC",
+    "KINECT_PERIOD",
+    "KINECT_POINTS",
+    "KINECT_TOPIC",
+    "OBSERVATION_TOPIC",
+    "STATE_PERIOD",
+    "WORKBENCH_TOPIC",
+    "LiveDemo",
+    "LiveOptions",
+    "demo_database",
+    "layout_message",
+]
+
 log = logging.getLogger(__name__)
-
-WORKBENCH_TOPIC = "/workbench/state"
-FORCE_TOPIC = "/social_force/human"
-DECISION_TOPIC = "/planner/decision"
-EVENTS_TOPIC = "/scenario/events"
-KINECT_TOPIC = "/kinect/points"
-HAND_COMMAND_TOPIC = "/hand/command"
-
-STATE_PERIOD = 1.0 / 25.0
-KINECT_PERIOD = 1.0
-_TIME_SLACK = 1e-6
-"""Simulated time is a sum of 10 ms ticks, so it lands a rounding error short of a period's
-end; without this slack a 40 ms period would often last 50 ms (20 Hz instead of 25)."""
-KINECT_POINTS = 4000
-"""Points of the published cloud (a random subset, the same for every frame)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,33 +138,61 @@ def layout_message() -> dict[str, Any]:
 
 
 class LiveDemo:
-    """Steps an episode in real time on ``bus`` and publishes it (see the module doc)."""
+    """Steps an episode in real time on ``bus`` and publishes it (see the module doc).
 
-    def __init__(self, options: LiveOptions, bus: Bus, database: Path) -> None:
+    ``record``: an MCAP file to record every topic of the episode to, in simulated time
+    (``RecordingError`` at once if it cannot be written); the decisions then come with their
+    ``/planner/observation``, for ``cobench replay``.
+    """
+
+    def __init__(
+        self, options: LiveOptions, bus: Bus, database: Path, record: Path | None = None
+    ) -> None:
         self.options = options
         self.bus = bus
         assert options.scenario is not None
         config = ScenarioConfig(
             options.scenario, seed=options.seed, policy=Policy.SOCIAL, max_time=options.max_time
         )
-        self.episode = Episode(config, database, bus=bus, human=options.human)
+        self.recorder: McapRecorder | None = None
+        if record is not None:  # before the episode, so the manager's first state is kept
+            self.recorder = self._recorder(record, config)
+        try:
+            self.episode = Episode(config, database, bus=bus, human=options.human)
+        except BaseException:
+            if self.recorder is not None:
+                self.recorder.close()
+            raise
+        self.publisher = EpisodePublisher(
+            self.episode,
+            bus,
+            human=options.human,
+            kinect=options.kinect,
+            observations=record is not None,
+        )
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._subscriptions: list[Subscription] = []
-        self._published_events = 0
-        self._decisions = 0
-        self._next_state = 0.0
-        self._next_kinect = 0.0
-        self._last_sample = -math.inf
-        self._cloud_rows: np.ndarray | None = None
-        bench = self.episode.bench
-        body = bench.mujoco.mjtObj.mjOBJ_BODY
-        self._link_bodies = {
-            arm: [bench.mujoco.mj_name2id(bench.model, body, f"{arm}_link_{k}") for k in range(6)]
-            for arm in layout.ARM_NAMES
-        }
         self.error: BaseException | None = None
         """What stopped the loop, if it failed."""
+
+    def _recorder(self, path: Path, config: ScenarioConfig) -> McapRecorder:
+        topics = [*EPISODE_TOPICS, HAND_COMMAND_TOPIC]
+        if self.options.kinect:
+            topics.append(KINECT_TOPIC)
+
+        def clock() -> float:  # simulated time; 0 while the episode is being built
+            episode = self.__dict__.get("episode")
+            return 0.0 if episode is None else float(episode.bench.time)
+
+        return McapRecorder(
+            path,
+            self.bus,
+            topics,
+            clock=clock,
+            lossy=[topic for topic in topics if is_lossy(topic)],
+            metadata={"scenario": config.scenario, "seed": str(config.seed), "time": "simulated"},
+        )
 
     # -- lifecycle ----------------------------------------------------------------------
 
@@ -154,7 +205,7 @@ class LiveDemo:
         return self
 
     def stop(self) -> None:
-        """Stop stepping, stop listening, free the episode."""
+        """Stop stepping, stop listening, free the episode, finish the recording."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=10)
@@ -162,7 +213,13 @@ class LiveDemo:
         for subscription in self._subscriptions:
             subscription.close()
         self._subscriptions = []
-        self.episode.close()
+        self.publisher.close()
+        try:
+            self.episode.close()
+        finally:
+            if self.recorder is not None:
+                summary = self.recorder.close()
+                log.info("recorded %d messages in %s", summary.messages, summary.path)
 
     def __enter__(self) -> LiveDemo:
         return self.start()
@@ -190,11 +247,11 @@ class LiveDemo:
         try:
             while not self._stop.is_set():
                 if episode.finished:
-                    self._publish(force=True)
+                    self.publisher.publish(force=True)
                     self._stop.wait(0.2)
                     continue
                 episode.step()
-                self._publish()
+                self.publisher.publish()
                 ahead = (episode.bench.time - start_sim) / self.options.speed - (
                     time.monotonic() - start_wall
                 )
@@ -204,87 +261,13 @@ class LiveDemo:
             log.exception("the live episode stopped")
             self.error = error
 
-    def _publish(self, force: bool = False) -> None:
-        episode = self.episode
-        t = episode.bench.time
-        events = episode.events
-        while self._published_events < len(events):
-            self.bus.publish(EVENTS_TOPIC, encode(events[self._published_events]))
-            self._published_events += 1
-        robot = episode.robot
-        if robot.decisions != self._decisions and robot.decision is not None:
-            self._decisions = robot.decisions
-            self.bus.publish(DECISION_TOPIC, encode(robot.decision.to_dict()), lossy=True)
-        sample = episode.last_sample
-        if sample is not None and sample[0] != self._last_sample:
-            self._last_sample = sample[0]
-            self.bus.publish(HAND_TOPIC, encode(_point_stamped(*sample)), lossy=True)
-        if t >= self._next_state - _TIME_SLACK or force:
-            self._next_state = t + STATE_PERIOD
-            self.bus.publish(WORKBENCH_TOPIC, encode(self.workbench_state()), lossy=True)
-            ellipses = episode.field.ellipses(now=t)
-            ellipse = ellipses.get("human")
-            message = {"agent": "human", "t": t, "ellipse": ellipse and ellipse.to_dict()}
-            self.bus.publish(FORCE_TOPIC, encode(message), lossy=True)
-        if self.options.kinect and t >= self._next_kinect - _TIME_SLACK:
-            self._next_kinect = t + KINECT_PERIOD
-            self.bus.publish(KINECT_TOPIC, encode(self.kinect_cloud()), lossy=True)
-
     def workbench_state(self) -> dict[str, Any]:
         """What the live workbench page draws, now."""
-        episode = self.episode
-        bench = episode.bench
-        arms = {}
-        for arm in layout.ARM_NAMES:
-            data = bench.data
-            links = [data.xpos[body].tolist() for body in self._link_bodies[arm]]
-            job = episode.robot.job(arm)
-            arms[arm] = {
-                "links": links,
-                "tcp": bench.arm(arm).end_effector_position().tolist(),
-                "moving": bench.arm(arm).is_commanded(),
-                "job": None if job is None else {"work": job[0].value, "node": job[1]},
-            }
-        return {
-            "t": bench.time,
-            "mode": episode.config.mode.value,
-            "scenario": episode.config.scenario,
-            "human": self.options.human,
-            "completed": episode.completed_at is not None,
-            "blocks": {
-                name: {
-                    "position": bench.block_position(name).tolist(),
-                    "quat": bench.block_quat(name).tolist(),
-                }
-                for name in layout.BLOCK_NAMES
-            },
-            "arms": arms,
-            "hand": bench.hand_position().tolist(),
-            "min_separation": None
-            if math.isinf(episode.min_separation)
-            else episode.min_separation,
-        }
+        return self.publisher.workbench_state()
 
     def kinect_cloud(self) -> dict[str, Any]:
         """The virtual Kinect's cloud, a fixed random subset of ``KINECT_POINTS`` points."""
-        cloud = self.episode.bench.camera().capture()
-        n = len(cloud)
-        if self._cloud_rows is None or self._cloud_rows.max(initial=0) >= n:
-            rng = np.random.default_rng(0)
-            self._cloud_rows = np.sort(rng.choice(n, size=min(KINECT_POINTS, n), replace=False))
-        rows = self._cloud_rows[self._cloud_rows < n]
-        points = np.round(cloud.xyz[rows].astype(np.float64), 4)
-        colors = cloud.rgb[rows]
-        return {"t": self.episode.bench.time, "points": points.tolist(), "colors": colors.tolist()}
-
-
-def _point_stamped(t: float, position: np.ndarray) -> dict[str, Any]:
-    """``geometry_msgs/PointStamped`` of a hand sample at sim time ``t``."""
-    stamp = Time.from_seconds(t)
-    return {
-        "header": {"stamp": {"sec": stamp.sec, "nanosec": stamp.nanosec}, "frame_id": "world"},
-        "point": {"x": float(position[0]), "y": float(position[1]), "z": float(position[2])},
-    }
+        return self.publisher.kinect_cloud()
 
 
 def demo_database() -> Path:

@@ -65,6 +65,14 @@ def add_parser(commands: Any) -> None:
         type=Path,
         help="fig6 with --order learned: the ordering file to read (default: where fig4 keeps it)",
     )
+    run.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record every topic of the episode to an MCAP file, in simulated time (the hand "
+        "as geometry_msgs/PointStamped, the rest as JSON); cobench replay FILE.mcap makes its "
+        "decisions again",
+    )
     run.set_defaults(handler=main)
 
 
@@ -107,7 +115,16 @@ def main(args: argparse.Namespace) -> int:
     except (OrderingError, ValueError) as error:
         print(f"cobench run: {error}", file=sys.stderr)
         return 2
-    result = run_scenario(config)
+    if args.record is None:
+        result = run_scenario(config)
+    else:
+        from cobench.runtime.recording import RecordingError
+
+        try:
+            result = run_scenario(config, record=args.record)
+        except RecordingError as error:
+            print(f"cobench run: {error}", file=sys.stderr)
+            return 2
     saved: Path | None = None
     save_error = ""
     if result.learned_order and result.completed:
@@ -136,6 +153,8 @@ def main(args: argparse.Namespace) -> int:
         )
         if saved is not None:
             print(f"learned ordering {list(result.learned_order)} kept in {saved}")
+        if args.record is not None:
+            print(f"recorded to {args.record}")
     if save_error:
         print(save_error, file=sys.stderr)
         return 1

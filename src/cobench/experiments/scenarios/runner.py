@@ -219,6 +219,9 @@ class Episode:
         self._hand_speed = 0.0
         self.completed_at: float | None = None
         self._next_check = 0.0
+        self.on_sample: Callable[[str, float, np.ndarray], None] | None = None
+        """Called with every hand sample the social force field gets (agent, t, position):
+        a recorder keeps them, so each decision's force can be rebuilt."""
 
     def close(self) -> None:
         """Stop the manager and free the simulator (and the bus, if the episode made it).
@@ -329,6 +332,8 @@ class Episode:
         self._last_sample = t
         noisy = hand[:2] + self.sample_rng.normal(0.0, HAND_NOISE, 2)
         self.field.add(HUMAN, t, noisy)
+        if self.on_sample is not None:
+            self.on_sample(HUMAN, t, noisy)
 
     def _measure(self, t: float) -> dict[str, ArmReading]:
         readings = {}
@@ -449,11 +454,55 @@ def _guided(events: list[dict[str, Any]]) -> float | None:
     return followed / started if started else None
 
 
-def run_scenario(config: ScenarioConfig) -> ScenarioResult:
-    """Play one episode and return its result (deterministic for a given config)."""
+def run_scenario(config: ScenarioConfig, *, record: str | Path | None = None) -> ScenarioResult:
+    """Play one episode and return its result (deterministic for a given config).
+
+    With ``record`` (an ``.mcap`` path), the episode also publishes its topics on its bus
+    (hand, workbench state, social force, decisions with their observations, scenario and
+    task tree events) and they are recorded there, in simulated time; the result is the same.
+    A bad path raises ``RecordingError`` before the episode starts.
+    """
+    if record is not None:
+        return _run_recorded(config, record)
     with tempfile.TemporaryDirectory(prefix="cobench-episode-") as folder:
         episode = Episode(config, Path(folder) / f"{TASK}.taskdb")
         try:
             return episode.run()
         finally:
             episode.close()
+
+
+def _run_recorded(config: ScenarioConfig, path: str | Path) -> ScenarioResult:
+    """``run_scenario`` with every topic recorded (see there)."""
+    from cobench.runtime.recording import McapRecorder
+    from cobench.runtime.recording.publisher import EpisodePublisher
+    from cobench.runtime.recording.topics import EPISODE_TOPICS
+
+    bus = InProcessBus()
+    episodes: list[Episode] = []
+
+    def clock() -> float:  # simulated time (0 while the episode is being built)
+        return float(episodes[0].bench.time) if episodes else 0.0
+
+    metadata = {"scenario": config.scenario, "seed": str(config.seed), "time": "simulated"}
+    try:
+        # subscribed before the episode exists, so the manager's first state is recorded
+        recorder = McapRecorder(path, bus, EPISODE_TOPICS, clock=clock, metadata=metadata)
+        try:
+            with tempfile.TemporaryDirectory(prefix="cobench-episode-") as folder:
+                episode = Episode(config, Path(folder) / f"{TASK}.taskdb", bus=bus)
+                episodes.append(episode)
+                try:
+                    publisher = EpisodePublisher(episode, bus, observations=True)
+                    running = True
+                    while running:
+                        running = episode.step()
+                        publisher.publish(force=not running)
+                    publisher.close()
+                    return episode.result()
+                finally:
+                    episode.close()
+        finally:
+            recorder.close()
+    finally:
+        bus.close()

@@ -45,6 +45,10 @@ GoalCheck = Callable[[str], "bool | None"]
 """``node -> True`` (its goal holds in the world), ``False`` (it does not) or ``None`` (no
 predicate for it: trust the skill)."""
 
+DecisionHook = Callable[[Observation, Decision], None]
+"""Called with each decision and the observation it was made from, before it is acted on
+(a recorder publishes both, so a replay can make the decision again)."""
+
 
 class TaskTreePort(Protocol):
     """What the executive needs of a task tree: ``TaskTree`` and ``TaskTreeClient`` both."""
@@ -192,6 +196,9 @@ class CooperativeExecutive:
         order: instructor: skill node ids in teaching order (``None``: tree order).
         params: rates and guards.
         seed: the planner's tie-breaking seed.
+        on_decision: called with every observation and the decision made from it, before
+            the decision is carried out (``None``: nothing is called; also settable later as
+            the ``on_decision`` attribute).
     """
 
     def __init__(
@@ -210,6 +217,7 @@ class CooperativeExecutive:
         order: Sequence[str] | None = None,
         params: ExecutiveParams | None = None,
         seed: int = 0,
+        on_decision: DecisionHook | None = None,
     ) -> None:
         self.agent = agent
         self.planner = planner
@@ -223,6 +231,7 @@ class CooperativeExecutive:
         self.order = None if order is None else tuple(order)
         self.params = ExecutiveParams() if params is None else params
         self.seed = int(seed)
+        self.on_decision = on_decision
         unknown = sorted({plan.arm for plan in self.plans.values()} - set(self.controllers))
         if unknown:
             raise ValueError(
@@ -523,6 +532,8 @@ class CooperativeExecutive:
         decision = self.planner.decide(observation)
         self.decision = decision
         self.decisions += 1
+        if self.on_decision is not None:
+            self.on_decision(observation, decision)
         self._act(decision, observation, senses.t)
 
     def _act(self, decision: Decision, observation: Observation, t: float) -> None:
