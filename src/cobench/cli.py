@@ -117,6 +117,15 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.experiments.experiment_cli import add_parser as add_experiment
 
     add_experiment(commands)
+    from cobench.runtime.recording.commands import add_parser as add_recording
+
+    add_recording(commands)
+    from cobench.runtime.nodes.commands import add_parser as add_node
+
+    add_node(commands)
+    from cobench.runtime.launch import add_parser as add_launch
+
+    add_launch(commands)
     return parser
 
 

@@ -17,6 +17,7 @@ import logging
 import os
 import tempfile
 import threading
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -88,6 +89,10 @@ class _ZenohRegistration:
             except Exception:  # the session may already be closed
                 log.debug("undeclare failed", exc_info=True)
             self._entity = None
+
+
+_RETRY_PAUSE = 0.02
+"""Seconds between asks of a service nobody answered yet."""
 
 
 class ZenohBus:
@@ -195,16 +200,27 @@ class ZenohBus:
 
     def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
         key = zenoh_key(service)
-        with self._lock:
-            self._check_open()
-        replies = self._session.get(key, payload=request, timeout=timeout)
-        for reply in replies:
-            if reply.ok is not None:
-                return bytes(reply.ok.payload.to_bytes())
-            error = bytes(reply.err.payload.to_bytes())
-            if not error.startswith(_SERVER_ERROR):  # Zenoh's own (a timeout), not a server's
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                self._check_open()
+            left = max(deadline - time.monotonic(), 0.001)
+            replies = self._session.get(key, payload=request, timeout=left)
+            answered = False
+            for reply in replies:
+                answered = True
+                if reply.ok is not None:
+                    return bytes(reply.ok.payload.to_bytes())
+                error = bytes(reply.err.payload.to_bytes())
+                if not error.startswith(_SERVER_ERROR):  # Zenoh's own (a timeout)
+                    break
+                raise ServiceError(error[len(_SERVER_ERROR) :].decode(errors="replace"))
+            # No reply at all: no queryable matched, so nothing reached a server (a peer
+            # joining through another is routed a few milliseconds after it opens); ask
+            # again until the timeout. A server that got the request answers or times out.
+            if answered or time.monotonic() + _RETRY_PAUSE >= deadline:
                 break
-            raise ServiceError(error[len(_SERVER_ERROR) :].decode(errors="replace"))
+            time.sleep(_RETRY_PAUSE)
         raise ServiceUnavailableError(
             f"no answer from service {service} within {timeout} s (is its node running and "
             "connected to this one?)"
