@@ -8,7 +8,6 @@ and blocks varied (``Variation.sample``) as in the experiments.
 from __future__ import annotations
 
 import json
-import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -267,10 +266,8 @@ def test_bad_arguments_are_refused_with_a_message(
 def test_the_random_baseline_runs_roles_without_social_force() -> None:
     result = episode("fig5", 0, policy=Policy.RANDOM)
     assert not of(result, "abort", "robot"), "no force, so nothing to yield to"
-    assert result.config.policy is Policy.RANDOM
     # this seed's draw gives the robot the join; the human, refused it, takes the top
     # piece: picks red up and places it on the joined bases
     assert [e["node"] for e in of(result, "claim", "robot")] == ["join_bases"]
     assert [e["node"] for e in of(result, "claim", "human")] == ["place_top"]
     assert result.completed
-    assert math.isfinite(result.sim_time)

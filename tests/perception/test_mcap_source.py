@@ -109,8 +109,6 @@ def test_missing_packages_give_an_install_hint(
 
 
 def test_recording_written_and_read_back_feeds_the_tracker(tmp_path: Path) -> None:
-    pytest.importorskip("mcap")
-    pytest.importorskip("mcap_ros2")
     rng = np.random.default_rng(0)
     path = [(-0.2 + 0.02 * k, -0.1, 0.1) for k in range(4)]
     clouds = [synthetic_cloud(Scene(gloves=(p,)), k / 30, rng) for k, p in enumerate(path)]

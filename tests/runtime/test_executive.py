@@ -96,10 +96,12 @@ class Rig:
         params: ExecutiveParams | None = None,
         tree: TaskTree | None = None,
         seed: int = 0,
+        controllers: Mapping[str, FakeArmController] | None = None,
     ) -> None:
         self.tree = load_task("construction") if tree is None else tree
         self.plans = construction_plans(self.tree)
         self.controllers = {arm: FakeArmController(q0=layout.REST_POSE) for arm in ARMS}
+        self.controllers.update(controllers or {})
         self.executive = CooperativeExecutive(
             AGENT,
             RolePlanner(mode),
@@ -784,21 +786,8 @@ class Breaking(FakeArmController):
 
 
 def test_a_controller_that_raises_ends_its_job_once_and_is_stopped() -> None:
-    rig = Rig("peer")
     broken = Breaking(q0=layout.REST_POSE)
-    rig.controllers["right_arm"] = broken
-    rig.executive = CooperativeExecutive(
-        AGENT,
-        RolePlanner("peer"),
-        rig.tree,
-        rig.plans,
-        rig.controllers,
-        WORLD,
-        dict.fromkeys(ARMS, seed_solver),
-        layout.arm_base_pose,
-        {arm: retarget(skills()["rest"], arm) for arm in ARMS},
-        params=ExecutiveParams(),
-    )
+    rig = Rig("peer", controllers={"right_arm": broken})
     busy = rig.force_on("pickup_red")
     started_on(rig, "locate_blue", busy)
     broken.broken = True

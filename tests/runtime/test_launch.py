@@ -13,17 +13,17 @@ import json
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 import yaml
+from prochelpers import free_port, wait_for
 
 from cobench.runtime.bus import ServiceUnavailableError
 from cobench.runtime.codec import encode
@@ -42,20 +42,6 @@ from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
 
 LAUNCH = [sys.executable, "-m", "cobench.runtime.launch"]
 TOKEN = "s3cret-token-for-launch"
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def wait_for(predicate: Callable[[], bool], deadline: float, what: str) -> None:
-    end = time.monotonic() + deadline
-    while not predicate():
-        if time.monotonic() > end:
-            pytest.fail(f"timed out after {deadline} s waiting for {what}")
-        time.sleep(0.02)
 
 
 # -- the file ---------------------------------------------------------------------------------

@@ -10,19 +10,19 @@ from __future__ import annotations
 import json
 import math
 import signal
-import socket
 import statistics
 import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from prochelpers import free_port, loopback, wait_for
 
 from cobench.runtime.bus import Bus, ServiceUnavailableError
 from cobench.runtime.codec import encode
@@ -33,26 +33,6 @@ from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
 TOKEN = "s3cret-token-for-node-tests"
 NODE = [sys.executable, "-m", "cobench.runtime.nodes.commands"]
 KINDS = ("taskmanager", "social-force", "hand-tracker", "gateway", "planner")
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def loopback() -> str:
-    return f"tcp/127.0.0.1:{free_port()}"
-
-
-def wait_for(predicate: Callable[[], bool], deadline: float, what: str) -> None:
-    """Poll ``predicate`` until it holds; fail naming ``what`` after ``deadline`` seconds."""
-    end = time.monotonic() + deadline
-    while not predicate():
-        if time.monotonic() > end:
-            pytest.fail(f"timed out after {deadline} s waiting for {what}")
-        time.sleep(0.02)
 
 
 @dataclass

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import threading
 import time
 from collections.abc import Iterator
@@ -17,6 +16,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from prochelpers import free_port
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as RosbagReader
 from rosbags.typesys import Stores, get_typestore
@@ -398,12 +398,6 @@ def command(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="cobench")
     add_parser(parser.add_subparsers(dest="command"))
     return parser.parse_args(argv)
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 def test_record_refuses_a_bad_path_or_duration(

@@ -9,16 +9,16 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
+from prochelpers import cobench, free_port, wait_for
 
 from cobench.runtime.tasktree import ADJUST, GET, TaskStore, TaskTreeClient
 from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
@@ -26,18 +26,6 @@ from cobench.tasks import AlreadyClaimedError
 
 READY = "task tree manager:"
 TOKEN = "s3cret-token-for-tests"
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that nothing listens on right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
-
-
-def cobench(*args: str) -> list[str]:
-    """The command line of ``cobench ARGS`` with this interpreter."""
-    return [sys.executable, "-m", "cobench", *args]
 
 
 def run_cli(*args: str, timeout: float = 20.0) -> subprocess.CompletedProcess[str]:
@@ -58,15 +46,6 @@ def many_roles_task(path: Path, roles: int) -> list[str]:
     }
     path.write_text(json.dumps(document))
     return ids
-
-
-def wait_for(predicate: Callable[[], bool], deadline: float, what: str) -> None:
-    """Poll ``predicate`` until it holds; fail naming ``what`` after ``deadline`` seconds."""
-    end = time.monotonic() + deadline
-    while not predicate():
-        if time.monotonic() > end:
-            pytest.fail(f"timed out after {deadline} s waiting for {what}")
-        time.sleep(0.02)
 
 
 @dataclass
@@ -552,7 +531,7 @@ def test_cli_end_to_end(procs: Processes, tmp_path: Path) -> None:
     assert os.path.exists(manager.db)
 
 
-# -- bugs found (xfail until fixed in src) --------------------------------------------------
+# -- bugs found in review (fixed in src; these keep them fixed) ------------------------------
 
 
 def test_a_reused_request_id_with_a_different_request_is_not_acknowledged_unapplied(

@@ -66,6 +66,7 @@ from cobench.runtime.endpoints import (
     parse_endpoint,
     require_token_beyond_loopback,
 )
+from cobench.runtime.signals import stop_on_signals
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 NODE_MODULE = "cobench.runtime.nodes.commands"
@@ -678,9 +679,8 @@ def run_launch(args: argparse.Namespace) -> int:
             print(f"{node.name} ({node.restart.value}): {' '.join(node.argv)}")
         return 0
     supervisor = Supervisor(spec)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: supervisor.stop())
-    return supervisor.run()
+    with stop_on_signals(also=supervisor.stop):
+        return supervisor.run()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -256,3 +256,9 @@ def staged_keyframes(skill: Skill, repetitions: int) -> tuple[str, ...]:
     if isinstance(repetitions, bool) or not isinstance(repetitions, int) or repetitions < 0:
         raise ValueError(f"repetitions must be an int >= 0, got {repetitions!r}")
     return tuple(s for s in skill.path() if not skill.is_goal(s))[:repetitions]
+
+
+def stage_count(skill: Skill) -> int:
+    """How many keyframes a staged demonstration of ``skill`` grows to: the states of its
+    path that are not goals (0: there is nothing to demonstrate in stages)."""
+    return sum(1 for s in skill.path() if not skill.is_goal(s))

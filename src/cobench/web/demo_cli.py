@@ -4,11 +4,10 @@ is, open it in a browser unless ``--headless``, and run until Ctrl-C or SIGTERM.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 from pathlib import Path
-from typing import Any
+
+from cobench.runtime.signals import stop_on_signals
 
 
 def add_arguments(demo: argparse.ArgumentParser) -> None:
@@ -69,9 +68,7 @@ def run_demo(args: argparse.Namespace) -> int:
     except ValueError as error:
         print(f"cobench demo: {error}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    previous = _on_signals(lambda *_: stop.set())
-    try:
+    with stop_on_signals() as stop:
         from cobench.runtime.recording import RecordingError
 
         try:
@@ -99,18 +96,4 @@ def run_demo(args: argparse.Namespace) -> int:
             server.stop()
             if options.record is not None:
                 print(f"cobench demo: recorded to {options.record}", flush=True)
-    finally:
-        _restore(previous)
     return 0
-
-
-def _on_signals(handler: Any) -> dict[int, Any]:
-    previous: dict[int, Any] = {}
-    for number in (signal.SIGINT, signal.SIGTERM):
-        previous[number] = signal.signal(number, handler)
-    return previous
-
-
-def _restore(previous: dict[int, Any]) -> None:
-    for number, handler in previous.items():
-        signal.signal(number, handler)

@@ -27,10 +27,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobench.experiments.scenarios.config import Variation
+from cobench.planning import read_task_view
 from cobench.runtime.executive import CooperativeExecutive, Event, NodePlan, TaskTreePort
 from cobench.sim import layout, predicates
 from cobench.sim.human import GESTURE_AMPLITUDE, POINT_HEIGHT, HumanScript, SimulatedHuman
 from cobench.sim.workbench import Workbench
+from cobench.skills.model import stage_count
 from cobench.tasks import Status, TaskTreeError, snapshot_node
 
 FloatArray = NDArray[np.float64]
@@ -149,14 +151,13 @@ class ScriptedHuman:
 
     def complete_role(self, role: str, t: float) -> None:
         """Report every unfinished skill of ``role`` done, in order (the tablet's buttons)."""
-        snapshot = self.tree.snapshot()
-        for leaf in _leaves(snapshot_node(snapshot, role)):
-            if leaf["status"] == Status.DONE.value:
+        for leaf in read_task_view(self.tree.snapshot()).role(role).leaves:
+            if leaf.status is Status.DONE:
                 continue
-            if leaf["status"] == Status.CLAIMED.value:
-                self.request("start", leaf["id"], t)
-            if self.request("complete", leaf["id"], t):
-                self.event("skill_done", leaf["id"], t)
+            if leaf.status is Status.CLAIMED:
+                self.request("start", leaf.id, t)
+            if self.request("complete", leaf.id, t):
+                self.event("skill_done", leaf.id, t)
 
     def status(self, node: str) -> tuple[str, str | None]:
         """(status, owner) of ``node`` in the task tree now."""
@@ -169,15 +170,6 @@ class ScriptedHuman:
     def update(self, t: float, robot: CooperativeExecutive) -> None:
         """One tick: react to the robot and the world, move the hand."""
         raise NotImplementedError
-
-
-def _leaves(node: Mapping[str, Any]) -> list[Mapping[str, Any]]:
-    if node.get("kind") == "skill":
-        return [node]
-    found: list[Mapping[str, Any]] = []
-    for child in node.get("children", ()):
-        found.extend(_leaves(child))
-    return found
 
 
 def _started(robot: CooperativeExecutive, node: str, since: int) -> bool:
@@ -416,6 +408,9 @@ class Student(ScriptedHuman):
         self.plans = plans
         self._taking: str | None = None
         self._mark = 0
+        self._read = 0
+        self._seen: dict[str, int] = {}
+        self._rested = False
 
     def update(self, t: float, robot: CooperativeExecutive) -> None:
         self.update_hand()
@@ -458,20 +453,20 @@ class Student(ScriptedHuman):
                 self.state = "about_to"
 
     def _ready_lesson(self, robot: CooperativeExecutive) -> str | None:
-        """The lesson whose full staging the student has seen, with the arm back at rest."""
-        rounds: dict[str, int] = {}
-        rested = False
-        for e in robot.events:
+        """The lesson whose full staging the student has seen, with the arm back at rest
+        (reading only the robot's events since the last call)."""
+        for e in robot.events[self._read :]:
             if e["type"] == "stage":
-                rounds[e["node"]] = max(rounds.get(e["node"], 0), e["round"])
-                rested = False
+                self._seen[e["node"]] = max(self._seen.get(e["node"], 0), e["round"])
+                self._rested = False
             elif e["type"] == "rested":
-                rested = True
+                self._rested = True
             elif e["type"] == "complete":
-                rounds.pop(e["node"], None)
-        for node, seen in rounds.items():
-            plan = self.plans[node]
-            stages = sum(1 for sid in plan.skill.path() if not plan.skill.is_goal(sid))
-            if seen >= stages and rested:
+                self._seen.pop(e["node"], None)
+        self._read = len(robot.events)
+        if not self._rested:
+            return None
+        for node, seen in self._seen.items():
+            if seen >= stage_count(self.plans[node].skill):
                 return node
         return None

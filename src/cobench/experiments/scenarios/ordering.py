@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from cobench.runtime.executive import NodePlan
+from cobench.skills.model import stage_count
 from cobench.tasks import Kind, TaskDefinition
 
 FORMAT = "cobench-ordering/1"
@@ -147,9 +148,4 @@ def load_ordering(path: Path, definition: TaskDefinition) -> LearnedOrdering:
 def teachable(order: Sequence[str], plans: Mapping[str, NodePlan]) -> tuple[str, ...]:
     """The nodes of ``order`` an instructor can demonstrate: those whose skill has a keyframe
     before its goal (a staged demonstration of the others is empty)."""
-    kept = []
-    for node in order:
-        skill = plans[node].skill
-        if any(not skill.is_goal(sid) for sid in skill.path()):
-            kept.append(node)
-    return tuple(kept)
+    return tuple(node for node in order if stage_count(plans[node].skill) > 0)

@@ -29,14 +29,22 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from cobench.planning import Action, Decision, ForceFn, Mode, Observation, RolePlanner
+from cobench.planning import (
+    Action,
+    Decision,
+    ForceFn,
+    Mode,
+    Observation,
+    RolePlanner,
+    read_task_view,
+)
 from cobench.planning.separation import SeparationMonitor, SeparationParams
 from cobench.robot.controller import ArmController
 from cobench.runtime.executive.plans import BasePose, NodePlan, keyframe_positions
 from cobench.skills.executor import ExecutionState, SkillExecutor, Solver, staged_demonstration
 from cobench.skills.features import World, state_reference
-from cobench.skills.model import Skill, SkillError, SkillState
-from cobench.tasks import Status, TaskTreeError, snapshot_node
+from cobench.skills.model import Skill, SkillError, SkillState, stage_count
+from cobench.tasks import Status, TaskTreeError
 
 Event = dict[str, Any]
 """``{"t", "agent", "type", "node", ...}``: one thing the executive did or saw."""
@@ -432,7 +440,7 @@ class CooperativeExecutive:
             assert job.node is not None
             self._event("stage_done", job.node, arm=arm, round=job.round)
             self._next_round[job.node] = t + self.params.round_pause
-            if job.round >= _stages(self.plans[job.node].skill):
+            if job.round >= stage_count(self.plans[job.node].skill):
                 self._retreat(arm, job.node, t)  # the whole skill shown: the student's turn
             return
         assert job.node is not None
@@ -491,23 +499,15 @@ class CooperativeExecutive:
 
     # -- decisions ------------------------------------------------------------------------
 
-    def _held_role(self, snapshot: Mapping[str, Any]) -> str | None:
-        for role in snapshot["root"]["children"]:
-            if role["status"] == Status.DONE.value:
-                continue
-            if _owns(role, self.agent):
-                return str(role["id"])
-        return None
-
     def observe(self, senses: Senses, snapshot: Mapping[str, Any]) -> Observation:
         """The planner's observation now: the snapshot, the force, keyframe positions of
         every unfinished skill node (table plane), what this robot holds and executes."""
-        held = self._held_role(snapshot)
+        view = read_task_view(snapshot)
+        held = next((r.id for r in view.roles if not r.done and self.agent in r.owners), None)
         executing = self.executing
         keyframes = {}
-        unfinished = _unfinished_leaves(snapshot["root"])
-        for node in unfinished:
-            plan = self.plans.get(node)
+        for node, leaf in view.leaves.items():
+            plan = None if leaf.status is Status.DONE else self.plans.get(node)
             if plan is not None:
                 points = keyframe_positions(plan, self.world, self.base_pose)
                 keyframes[node] = points[:, :2]
@@ -561,11 +561,11 @@ class CooperativeExecutive:
         elif action is Action.TEACH:
             assert decision.role is not None
             assert decision.skill is not None
-            self._teach(held, decision.role, decision.skill, decision.reason, t)
+            self._teach(observation, decision.role, decision.skill, decision.reason, t)
         elif action is Action.COMPLETE:
             assert decision.role is not None
             assert decision.skill is not None
-            self._taken_up(held, decision, t)
+            self._taken_up(observation, decision, t)
 
     def _start_task(self, node: str, reason: str, t: float) -> None:
         plan = self.plans[node]
@@ -599,12 +599,18 @@ class CooperativeExecutive:
             self._request("release", held)
         return self._request("claim", role)
 
-    def _teach(self, held: str | None, role: str, node: str, reason: str, t: float) -> None:
-        if not self._hold_role(held, role, t):
+    def _lesson_status(self, observation: Observation, role: str, node: str) -> Status:
+        """The lesson's status once ``role`` is held: claimed if the role was just claimed
+        (a claim marks its unfinished nodes claimed), else as observed."""
+        if observation.role != role:
+            return Status.CLAIMED
+        return observation.tree.status[node]
+
+    def _teach(self, observation: Observation, role: str, node: str, reason: str, t: float) -> None:
+        if not self._hold_role(observation.role, role, t):
             return
         plan = self.plans[node]
-        status = snapshot_node(self.tree.snapshot(), node)["status"]
-        if status in (Status.CLAIMED.value, Status.FAILED.value):
+        if self._lesson_status(observation, role, node) in (Status.CLAIMED, Status.FAILED):
             if not self._request("start", node, reason=reason):
                 return
             self._event("lesson", node, arm=plan.arm, skill=plan.skill.name)
@@ -625,15 +631,15 @@ class CooperativeExecutive:
             self._rounds[node] = round_
             self._event("stage", node, arm=plan.arm, round=round_, keyframes=list(sequence))
 
-    def _taken_up(self, held: str | None, decision: Decision, t: float) -> None:
+    def _taken_up(self, observation: Observation, decision: Decision, t: float) -> None:
         node, role = decision.skill, decision.role
         assert node is not None
         assert role is not None
-        if not self._hold_role(held, role, t):
+        if not self._hold_role(observation.role, role, t):
             return
         plan = self.plans[node]
         score = decision.scores[role].score if role in decision.scores else 0.0
-        if snapshot_node(self.tree.snapshot(), node)["status"] == Status.CLAIMED.value:
+        if self._lesson_status(observation, role, node) is Status.CLAIMED:
             self._request("start", node)
         if not self._request("complete", node, reason=decision.reason):
             return
@@ -687,26 +693,6 @@ def approach_skill(skill: Skill, lift: float) -> Skill | None:
         goal_states=(state.id,),
         reference=skill.reference,
     )
-
-
-def _stages(skill: Skill) -> int:
-    """How many keyframes a staged demonstration of ``skill`` grows to (its non-goal ones)."""
-    return sum(1 for sid in skill.path() if not skill.is_goal(sid))
-
-
-def _owns(node: Mapping[str, Any], agent: str) -> bool:
-    if node.get("owner") == agent and node["status"] != Status.DONE.value:
-        return True
-    return any(_owns(child, agent) for child in node.get("children", ()))
-
-
-def _unfinished_leaves(node: Mapping[str, Any]) -> list[str]:
-    if node.get("kind") == "skill":
-        return [] if node["status"] == Status.DONE.value else [str(node["id"])]
-    found: list[str] = []
-    for child in node.get("children", ()):
-        found.extend(_unfinished_leaves(child))
-    return found
 
 
 def zero_force(points: np.ndarray) -> np.ndarray:

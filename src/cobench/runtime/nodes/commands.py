@@ -26,13 +26,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+
+from cobench.runtime.signals import stop_on_signals
 
 if TYPE_CHECKING:
     from cobench.runtime.bus import Bus
@@ -49,25 +50,6 @@ KINDS = ("taskmanager", "social-force", "hand-tracker", "gateway", "planner")
 
 
 _DESCRIPTION = (__doc__ or "").split("\n\n", 1)[-1].split("\n\nWithout", 1)[0]
-
-
-class _Stop:
-    """Set by SIGINT or SIGTERM; installed before anything is opened."""
-
-    def __init__(self) -> None:
-        self.event = threading.Event()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._set)
-
-    def _set(self, signum: int, frame: object) -> None:
-        self.event.set()
-
-    def wait(self, timeout: float | None = None) -> bool:
-        return self.event.wait(timeout)
-
-    @property
-    def stopped(self) -> bool:
-        return self.event.is_set()
 
 
 # -- the parser --------------------------------------------------------------------------------
@@ -245,15 +227,26 @@ def _options(args: argparse.Namespace) -> ZenohOptions:
 
 def _serve(
     args: argparse.Namespace,
-    start: Callable[[Bus, _Stop], _Node],
+    start: Callable[[Bus, threading.Event], _Node],
     describe: str,
     check: Callable[[], None] | None = None,
 ) -> int:
-    """Check, open the bus, start the node, wait for a signal (or its end), stop: exit code."""
+    """Check, open the bus, start the node, wait for a signal (or its end), stop: exit code.
+    The signal handlers are installed before anything is opened."""
+    with stop_on_signals() as stop:
+        return _serve_until(args, start, describe, check, stop)
+
+
+def _serve_until(
+    args: argparse.Namespace,
+    start: Callable[[Bus, threading.Event], _Node],
+    describe: str,
+    check: Callable[[], None] | None,
+    stop: threading.Event,
+) -> int:
     from cobench.runtime.endpoints import EndpointError
     from cobench.runtime.zenoh_bus import ZenohBus
 
-    stop = _Stop()
     name = f"cobench node {args.kind}"
     try:
         options = _options(args)
@@ -302,7 +295,7 @@ def run_taskmanager(args: argparse.Namespace) -> int:
 def run_social_force(args: argparse.Namespace) -> int:
     """The social force node until SIGINT or SIGTERM."""
 
-    def start(bus: Bus, stop: _Stop) -> _Node:
+    def start(bus: Bus, stop: threading.Event) -> _Node:
         from cobench.runtime.nodes.social_force import SocialForceNode
 
         node = SocialForceNode(bus, args.agent, dims=args.dims, source=args.source)
@@ -328,7 +321,7 @@ def run_planner(args: argparse.Namespace) -> int:
         if not (args.stale_after > 0):
             raise ValueError(f"--stale-after must be > 0 s, got {args.stale_after}")
 
-    def start(bus: Bus, stop: _Stop) -> _Node:
+    def start(bus: Bus, stop: threading.Event) -> _Node:
         from cobench.runtime.nodes.planner import PlannerNode
 
         node = PlannerNode(
@@ -365,7 +358,7 @@ def run_gateway(args: argparse.Namespace) -> int:
         if not 0 <= args.port <= 65535:
             raise ValueError(f"--port must be 0 to 65535, got {args.port}")
 
-    def start(bus: Bus, stop: _Stop) -> _Node:
+    def start(bus: Bus, stop: threading.Event) -> _Node:
         # The gateway lives with the web apps; only this command reaches up to it.
         from cobench.web.rosbridge import RosbridgeGateway, RosbridgeServer
 
@@ -419,7 +412,7 @@ def run_hand_tracker(args: argparse.Namespace) -> int:
         if args.script is not None and not args.script.is_file():
             raise FileNotFoundError(f"no human script at {args.script}")
 
-    def start(bus: Bus, stop: _Stop) -> _Node:
+    def start(bus: Bus, stop: threading.Event) -> _Node:
         done = threading.Event()
         play = _play_mcap if args.mcap is not None else _play_sim
         frames = play(args, bus, stop)
@@ -429,7 +422,7 @@ def run_hand_tracker(args: argparse.Namespace) -> int:
         thread.start()
 
         def close() -> None:
-            stop.event.set()
+            stop.set()
             thread.join(timeout=10.0)
 
         return _Node(close, done)
@@ -438,9 +431,9 @@ def run_hand_tracker(args: argparse.Namespace) -> int:
     return _serve(args, start, f"{what} -> {args.output}", check)
 
 
-def _run_frames(frames: Callable[[], bool], stop: _Stop, done: threading.Event) -> None:
+def _run_frames(frames: Callable[[], bool], stop: threading.Event, done: threading.Event) -> None:
     try:
-        while not stop.stopped and frames():
+        while not stop.is_set() and frames():
             pass
     except Exception as error:  # reported, and the node ends (non-zero by the supervisor's eye)
         print(f"cobench node hand-tracker: {error}", file=sys.stderr, flush=True)
@@ -451,7 +444,7 @@ def _run_frames(frames: Callable[[], bool], stop: _Stop, done: threading.Event) 
 class _Pace:
     """Sleeps so that stamps advance with the wall clock at ``speed`` (0: never sleeps)."""
 
-    def __init__(self, speed: float, stop: _Stop) -> None:
+    def __init__(self, speed: float, stop: threading.Event) -> None:
         self.speed = speed
         self.stop = stop
         self._origin: tuple[float, float] | None = None
@@ -471,7 +464,7 @@ class _Pace:
             self.stop.wait(delay)
 
 
-def _play_mcap(args: argparse.Namespace, bus: Bus, stop: _Stop) -> Callable[[], bool]:
+def _play_mcap(args: argparse.Namespace, bus: Bus, stop: threading.Event) -> Callable[[], bool]:
     from cobench.perception import HandTracker
     from cobench.perception.mcap_source import McapCloudSource
     from cobench.runtime.nodes.hand_tracker import HandTrackerNode
@@ -492,14 +485,14 @@ def _play_mcap(args: argparse.Namespace, bus: Bus, stop: _Stop) -> Callable[[], 
             pace.reset()
             return True
         pace.wait_for(float(cloud.t))
-        if not stop.stopped:
+        if not stop.is_set():
             node.on_cloud(cloud)
         return True
 
     return frame
 
 
-def _play_sim(args: argparse.Namespace, bus: Bus, stop: _Stop) -> Callable[[], bool]:
+def _play_sim(args: argparse.Namespace, bus: Bus, stop: threading.Event) -> Callable[[], bool]:
     import numpy as np
 
     from cobench.perception import HandTracker, TrackerParams
@@ -527,7 +520,7 @@ def _play_sim(args: argparse.Namespace, bus: Bus, stop: _Stop) -> Callable[[], b
         state["human"].update()
         bench.step(period)
         pace.wait_for(bench.time)
-        if not stop.stopped:
+        if not stop.is_set():
             node.on_cloud(camera.capture())
         return True
 

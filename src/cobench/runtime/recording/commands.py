@@ -14,13 +14,12 @@ import argparse
 import json
 import math
 import os
-import signal
 import sys
-import threading
 from pathlib import Path
 from typing import Any
 
 from cobench.runtime.recording.topics import CLOCK_TOPIC, DEFAULT_RECORD_TOPICS
+from cobench.runtime.signals import stop_on_signals
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -152,9 +151,7 @@ def run_record(args: argparse.Namespace) -> int:
     except (RecordingError, EndpointError, ValueError) as error:
         print(f"cobench record: {error}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    previous = _on_signals(lambda *_: stop.set())
-    try:
+    with stop_on_signals() as stop:
         try:
             bus = ZenohBus(options)
         except (ConnectionError, OSError) as error:
@@ -190,28 +187,12 @@ def run_record(args: argparse.Namespace) -> int:
                 return 1
         finally:
             bus.close()
-    finally:
-        _restore(previous)
     counts = ", ".join(f"{topic} {n}" for topic, n in sorted(summary.written.items()))
     print(f"cobench record: {summary.messages} messages in {summary.path} ({counts or 'none'})")
     if summary.dropped:
         dropped = ", ".join(f"{topic} {n}" for topic, n in sorted(summary.dropped.items()))
         print(f"cobench record: dropped (the writer fell behind): {dropped}", file=sys.stderr)
     return 0
-
-
-def _on_signals(handler: Any) -> dict[int, Any]:
-    previous: dict[int, Any] = {}
-    if threading.current_thread() is not threading.main_thread():
-        return previous  # signals reach the main thread only (a test calling main)
-    for number in (signal.SIGINT, signal.SIGTERM):
-        previous[number] = signal.signal(number, handler)
-    return previous
-
-
-def _restore(previous: dict[int, Any]) -> None:
-    for number, handler in previous.items():
-        signal.signal(number, handler)
 
 
 # -- replay ------------------------------------------------------------------------------------

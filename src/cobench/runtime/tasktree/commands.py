@@ -5,10 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import sys
-import threading
 from pathlib import Path
+
+from cobench.runtime.signals import stop_on_signals
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
@@ -86,10 +86,7 @@ def run_manager(args: argparse.Namespace) -> int:
         print(f"cobench taskmanager: {error}", file=sys.stderr)
         manager_bus.close()
         return 2
-    stop = threading.Event()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
-    with manager:
+    with stop_on_signals() as stop, manager:
         print(
             f"task tree manager: task {definition.name!r} at version {manager.version}, "
             f"listening on {', '.join(listen)}, db {db}",
