@@ -403,6 +403,7 @@ class _Child:
     last_code: int | None = None
     reported: bool = False
     readers: list[threading.Thread] = field(default_factory=list)
+    pids: list[int] = field(default_factory=list)
 
     @property
     def running(self) -> bool:
@@ -427,6 +428,9 @@ class Supervisor:
         out, err: where the nodes' prefixed lines and the launcher's own lines go.
         seed: hold the Zenoh session at ``spec.endpoint`` that the nodes join through.
         clock: seconds, monotonic.
+        finish_with: the name of a node whose end ends the run: once it has exited and will
+            not be restarted, the others are stopped and :meth:`run` returns 0 if it
+            exited cleanly, else 1 (``cobench run --distributed``: the simulator).
     """
 
     def __init__(
@@ -437,7 +441,12 @@ class Supervisor:
         err: IO[str] | None = None,
         seed: bool = True,
         clock: Callable[[], float] = time.monotonic,
+        finish_with: str | None = None,
     ) -> None:
+        names = [node.name for node in spec.nodes]
+        if finish_with is not None and finish_with not in names:
+            raise LaunchError(f"finish_with names no node: {finish_with!r} is not in {names}")
+        self.finish_with = finish_with
         self.spec = spec
         self.out = out if out is not None else sys.stdout
         self.err = err if err is not None else sys.stderr
@@ -493,6 +502,10 @@ class Supervisor:
                         self._exited(child, now)
                     if child.next_start is not None and now >= child.next_start:
                         self._start(child)
+                final = self._finished()
+                if final is not None:
+                    self.log(f"{self.finish_with} ended ({describe_exit(final)}); stopping")
+                    return 0 if final == 0 else 1
                 if all(c.process is None and c.next_start is None for c in self.children):
                     clean = all(c.last_code == 0 for c in self.children)
                     self.log("no node is running or will be restarted; exiting")
@@ -501,6 +514,29 @@ class Supervisor:
             return 0
         finally:
             self._shutdown()
+
+    def _finished(self) -> int | None:
+        """The exit code of the ``finish_with`` node once it has ended for good."""
+        for child in self.children:
+            if child.spec.name == self.finish_with:
+                ended = child.process is None and child.next_start is None
+                return child.last_code if ended and child.last_code is not None else None
+        return None
+
+    def processes(self) -> list[dict[str, Any]]:
+        """One entry per node: name, kind, pid (the latest process), every pid, restarts,
+        and the last exit code (``None`` while running or never started)."""
+        return [
+            {
+                "name": child.spec.name,
+                "kind": child.spec.kind,
+                "pid": child.pids[-1] if child.pids else None,
+                "pids": list(child.pids),
+                "restarts": child.restarts,
+                "exit": child.last_code,
+            }
+            for child in self.children
+        ]
 
     def _open_seed(self) -> None:
         from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
@@ -535,6 +571,7 @@ class Supervisor:
             self._schedule(child, self.clock(), started=False)
             return
         child.process = process
+        child.pids.append(process.pid)
         child.started = self.clock()
         assert process.stdout is not None
         assert process.stderr is not None
@@ -623,6 +660,7 @@ class Supervisor:
                 reader.join(timeout=2.0)
             self.log(f"{child.spec.name} stopped ({describe_exit(code)})")
             child.process = None
+            child.last_code = code
         if self._bus is not None:
             self._bus.close()
             self._bus = None

@@ -10,12 +10,12 @@ track it at every physics step, with velocity feed-forward.
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from cobench.robot.command_state import CommandState
 from cobench.robot.controller import validate_gripper_command, validate_joint_command
 from cobench.robot.youbot import YOUBOT_ARM, ArmSpec
 from cobench.sim import layout
@@ -24,12 +24,6 @@ if TYPE_CHECKING:
     from cobench.sim.workbench import Workbench
 
 FloatArray = NDArray[np.float64]
-
-PEAK_SPEED_RATIO = 1.875
-"""Peak over mean speed of a minimum-jerk profile (15/8)."""
-
-SPEED_MARGIN = 0.85
-"""Fraction of each joint's velocity limit the trajectory may use (tracking overshoots)."""
 
 FINGER_SETTLED_SPEED = 0.002
 """m/s: below this the fingers count as still (a closed grip on a block stops them)."""
@@ -90,33 +84,27 @@ class SimArmController:
     def command_joints(self, q: Any, duration: float) -> None:
         """Move to ``q`` in ``duration`` s (stretched if the velocity limits need longer)."""
         target, duration = validate_joint_command(q, duration, self.arm)
-        start = self.setpoint(self.bench.time)
-        limits = np.asarray(self.arm.velocity) * SPEED_MARGIN
-        least = float(np.max(np.abs(target - start) * PEAK_SPEED_RATIO / limits))
-        self._trajectory = (self.bench.time, start, target, max(duration, least))
+        self.command.command_joints(self.bench.time, target, duration, self.arm)
 
     def command_gripper(self, width: float) -> None:
         """Open each finger to ``width`` m (0 closes the gripper)."""
-        self._gripper_target = validate_gripper_command(width, self.arm)
+        self.command.gripper_target = validate_gripper_command(width, self.arm)
 
     def stop(self) -> None:
         """Hold the current position, fingers included."""
-        q = self.joint_positions()
-        self._trajectory = (self.bench.time, q, q, 0.0)
-        self._gripper_target = self._finger_setpoint = self.gripper()
+        self.command.hold(self.bench.time, self.joint_positions(), self.gripper())
 
     def is_commanded(self) -> bool:
         """Whether a commanded motion is under way: a trajectory playing or the fingers
         travelling (an arm pushed by something else is moving, not commanded)."""
-        t0, _, _, duration = self._trajectory
-        if self.bench.time < t0 + duration:
-            return True
-        return self._finger_setpoint != self._gripper_target
+        return self.command.is_commanded(self.bench.time)
 
     def is_moving(self) -> bool:
         """Whether a trajectory is playing or the arm has not yet settled."""
-        if self.is_commanded():
-            return True
+        return self.is_commanded() or self.settling()
+
+    def settling(self) -> bool:
+        """Whether the joints or fingers still move faster than their settled speeds."""
         if np.any(np.abs(self.bench.data.qvel[self._finger_qvel]) > FINGER_SETTLED_SPEED):
             return True
         return bool(np.any(np.abs(self.bench.data.qvel[self._qvel]) > SETTLED_SPEED))
@@ -130,17 +118,17 @@ class SimArmController:
     @property
     def trajectory_duration(self) -> float:
         """Seconds the current trajectory takes (after stretching to the speed limits)."""
-        return float(self._trajectory[3])
+        return self.command.duration
 
     @property
     def target(self) -> FloatArray:
         """The end of the current trajectory."""
-        return np.array(self._trajectory[2])
+        return np.array(self.command.target)
 
     @property
     def gripper_target(self) -> float:
         """The commanded finger opening."""
-        return self._gripper_target
+        return self.command.gripper_target
 
     def reset(self, q: FloatArray, gripper: float | None = None) -> None:
         """Put the arm at ``q`` at rest (used by ``Workbench.reset``)."""
@@ -148,39 +136,25 @@ class SimArmController:
         data.qpos[self._qpos] = q
         data.qvel[self._qvel] = 0.0
         data.ctrl[self._ctrl] = q
-        self._gripper_target = self.arm.finger_max if gripper is None else gripper
-        self._finger_setpoint = self._gripper_target
-        data.qpos[self._finger_qpos] = self._gripper_target
+        width = self.arm.finger_max if gripper is None else gripper
+        data.qpos[self._finger_qpos] = width
         data.qvel[self._finger_qvel] = 0.0
-        data.ctrl[self._finger_ctrl] = self._gripper_target
-        self._trajectory = (self.bench.time, q.copy(), q.copy(), 0.0)
-
-    def _reference(self, t: float) -> tuple[FloatArray, FloatArray]:
-        """Position and velocity of the trajectory at time ``t``."""
-        t0, start, target, duration = self._trajectory
-        if duration <= 0 or t >= t0 + duration:
-            return target, np.zeros_like(target)
-        tau = (t - t0) / duration
-        s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau)
-        ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / duration
-        delta = target - start
-        return start + s * delta, ds * delta
+        data.ctrl[self._finger_ctrl] = width
+        self.command = CommandState.holding(self.bench.time, q, width)
+        """What the arm has been commanded (trajectory and gripper)."""
 
     def setpoint(self, t: float) -> FloatArray:
         """Where the trajectory wants the joints at time ``t`` (what the arm tracks)."""
-        return self._reference(t)[0]
+        return self.command.setpoint(t)
 
     def apply_control(self, t: float) -> None:
         """Write the trajectory's setpoint at time ``t`` to the actuators (every step)."""
-        position, velocity = self._reference(t)
+        position, velocity = self.command.reference(t)
         self.bench.data.ctrl[self._ctrl] = np.clip(
             position + self._lead * velocity, self._ctrl_low, self._ctrl_high
         )
         # Fingers travel at the gripper's real speed, like the youBot's driver moves them.
-        step = self.arm.finger_velocity * float(self.bench.model.opt.timestep)
-        gap = self._gripper_target - self._finger_setpoint
-        if abs(gap) <= step:
-            self._finger_setpoint = self._gripper_target
-        else:
-            self._finger_setpoint += math.copysign(step, gap)
-        self.bench.data.ctrl[self._finger_ctrl] = self._finger_setpoint
+        self.command.advance_fingers(
+            self.arm.finger_velocity * float(self.bench.model.opt.timestep)
+        )
+        self.bench.data.ctrl[self._finger_ctrl] = self.command.finger_setpoint

@@ -19,7 +19,7 @@ from cobench.sim.workbench import Workbench
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["BenchWorld", "world_solver"]
+__all__ = ["BenchWorld", "arm_solver", "world_solver"]
 
 
 class BenchWorld:
@@ -36,11 +36,21 @@ class BenchWorld:
 def world_solver(
     bench: Workbench, arm: str, tolerance: float = 1e-3
 ) -> Callable[[FloatArray, FloatArray], FloatArray | None]:
-    """``solve(world_point, q_seed) -> q | None`` for ``arm``: IK from ``q_seed`` for the TCP at
-    ``world_point``, preferring the gripper axis the seed has and turning joint 5 so the
-    fingers close along the same world direction as at the seed (a keyframe keeps the grasp
-    it was taught with); ``None`` if the point is out of reach."""
+    """``solve(world_point, q_seed) -> q | None`` for ``arm`` of ``bench``: see
+    :func:`arm_solver` (``KeyError`` now for an arm the bench does not have)."""
     bench.arm(arm)  # KeyError for an unknown arm, now rather than at the first keyframe
+    return arm_solver(arm, tolerance)
+
+
+def arm_solver(
+    arm: str, tolerance: float = 1e-3
+) -> Callable[[FloatArray, FloatArray], FloatArray | None]:
+    """``solve(world_point, q_seed) -> q | None`` for the workbench arm ``arm``: IK from
+    ``q_seed`` for the TCP at ``world_point``, preferring the gripper axis the seed has and
+    turning joint 5 so the fingers close along the same world direction as at the seed (a
+    keyframe keeps the grasp it was taught with); ``None`` if the point is out of reach.
+    Needs no simulator: the arm's base pose is the layout's."""
+    reach.to_base(arm, np.zeros(3))  # KeyError for an arm the layout does not have
 
     def solve(point: ArrayLike, seed: ArrayLike) -> FloatArray | None:
         q_seed = np.asarray(seed, dtype=np.float64)

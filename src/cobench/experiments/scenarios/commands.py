@@ -1,5 +1,8 @@
 """``cobench run fig4|fig5|fig6``: play one of the paper's figures on the simulated workbench.
 
+``--distributed`` plays the same episode with each node in its own process
+(:mod:`cobench.experiments.scenarios.distributed`); the JSON gains ``"processes"``.
+
 ``--json`` prints one JSON object (the :class:`ScenarioResult`), nothing else, on stdout;
 without it a line per event and a summary. A student run (fig4) that completes keeps the
 order the robot was led through the skills as the task's learned preferred ordering
@@ -73,6 +76,13 @@ def add_parser(commands: Any) -> None:
         "as geometry_msgs/PointStamped, the rest as JSON); cobench replay FILE.mcap makes its "
         "decisions again",
     )
+    run.add_argument(
+        "--distributed",
+        action="store_true",
+        help="run each node (task tree manager, social force, executive, simulator) as its "
+        "own process over Zenoh on loopback, supervised; the same episode, plus "
+        '"processes" in the JSON',
+    )
     run.set_defaults(handler=main)
 
 
@@ -115,47 +125,74 @@ def main(args: argparse.Namespace) -> int:
     except (OrderingError, ValueError) as error:
         print(f"cobench run: {error}", file=sys.stderr)
         return 2
-    if args.record is None:
-        result = run_scenario(config)
+    if args.distributed and args.record is not None:
+        print(
+            "cobench run: --record records an embedded run; to record a distributed one, "
+            "run cobench record against its bus",
+            file=sys.stderr,
+        )
+        return 2
+    if args.distributed:
+        from cobench.experiments.scenarios.distributed import run_distributed
+
+        try:
+            out = run_distributed(config)
+        except RuntimeError as error:
+            print(f"cobench run: {error}", file=sys.stderr)
+            return 1
+    elif args.record is None:
+        out = run_scenario(config).to_dict()
     else:
         from cobench.runtime.recording import RecordingError
 
         try:
-            result = run_scenario(config, record=args.record)
+            out = run_scenario(config, record=args.record).to_dict()
         except RecordingError as error:
             print(f"cobench run: {error}", file=sys.stderr)
             return 2
     saved: Path | None = None
     save_error = ""
-    if result.learned_order and result.completed:
+    learned = tuple(out["learned_order"])
+    if learned and out["completed"]:
         path = args.save_order or ordering_path(TASK)
         source = f"cobench run {args.scenario} --seed {args.seed}"
         try:
-            saved = save_ordering(LearnedOrdering(TASK, result.learned_order, source), path)
+            saved = save_ordering(LearnedOrdering(TASK, learned, source), path)
         except OSError as error:
             save_error = f"cobench run: could not keep the learned ordering in {path}: {error}"
     if args.json:
-        print(json.dumps(result.to_dict()))
+        print(json.dumps(out))
     else:
-        for event in result.events:
-            extra = {k: v for k, v in event.items() if k not in ("t", "agent", "type", "node")}
-            details = " ".join(f"{k}={v}" for k, v in extra.items() if k != "reason")
-            print(
-                f"{event['t']:8.2f}  {event['agent']:<9} {event['type']:<17} "
-                f"{event['node'] or '':<12} {details}"
-            )
-        verdict = "completed" if result.completed else "did not complete"
-        separation = result.min_separation
-        print(
-            f"{args.scenario} ({config.mode.value}, {config.policy.value}, seed {args.seed}): "
-            f"{verdict} at {result.sim_time:.2f} s; closest the hand came to a moving arm: "
-            f"{'never near' if separation == float('inf') else f'{separation * 100:.1f} cm'}"
-        )
-        if saved is not None:
-            print(f"learned ordering {list(result.learned_order)} kept in {saved}")
-        if args.record is not None:
-            print(f"recorded to {args.record}")
+        _print_episode(args, config, out, saved)
     if save_error:
         print(save_error, file=sys.stderr)
         return 1
-    return 0 if result.completed else 1
+    return 0 if out["completed"] else 1
+
+
+def _print_episode(
+    args: argparse.Namespace, config: ScenarioConfig, out: dict[str, Any], saved: Path | None
+) -> None:
+    for event in out["events"]:
+        extra = {k: v for k, v in event.items() if k not in ("t", "agent", "type", "node")}
+        details = " ".join(f"{k}={v}" for k, v in extra.items() if k != "reason")
+        print(
+            f"{event['t']:8.2f}  {event['agent']:<9} {event['type']:<17} "
+            f"{event['node'] or '':<12} {details}"
+        )
+    verdict = "completed" if out["completed"] else "did not complete"
+    separation = out["min_separation"]
+    print(
+        f"{args.scenario} ({config.mode.value}, {config.policy.value}, seed {args.seed}): "
+        f"{verdict} at {out['sim_time']:.2f} s; closest the hand came to a moving arm: "
+        f"{'never near' if separation is None else f'{separation * 100:.1f} cm'}"
+    )
+    for process in out.get("processes", ()):
+        print(
+            f"process {process['name']}: pid {process['pid']}, {process['restarts']} "
+            f"restart(s), exit {process['exit']}"
+        )
+    if saved is not None:
+        print(f"learned ordering {list(out['learned_order'])} kept in {saved}")
+    if args.record is not None:
+        print(f"recorded to {args.record}")

@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from cobench.experiments.scenarios.config import Variation
 from cobench.planning import read_task_view
-from cobench.runtime.executive import CooperativeExecutive, Event, NodePlan, TaskTreePort
+from cobench.runtime.executive import Event, ExecutiveView, NodePlan, TaskTreePort
 from cobench.sim import layout, predicates
 from cobench.sim.human import GESTURE_AMPLITUDE, POINT_HEIGHT, HumanScript, SimulatedHuman
 from cobench.sim.workbench import Workbench
@@ -167,12 +167,12 @@ class ScriptedHuman:
     def event(self, kind: str, node: str | None, t: float, **extra: Any) -> None:
         self.events.append({"t": round(t, 4), "agent": HUMAN, "type": kind, "node": node, **extra})
 
-    def update(self, t: float, robot: CooperativeExecutive) -> None:
+    def update(self, t: float, robot: ExecutiveView) -> None:
         """One tick: react to the robot and the world, move the hand."""
         raise NotImplementedError
 
 
-def _started(robot: CooperativeExecutive, node: str, since: int) -> bool:
+def _started(robot: ExecutiveView, node: str, since: int) -> bool:
     return any(e["type"] == "skill_start" and e["node"] == node for e in robot.events[since:])
 
 
@@ -195,7 +195,7 @@ class Instructor(ScriptedHuman):
     def lesson(self) -> str | None:
         return self.lessons[self._index] if self._index < len(self.lessons) else None
 
-    def update(self, t: float, robot: CooperativeExecutive) -> None:
+    def update(self, t: float, robot: ExecutiveView) -> None:
         self.update_hand()
         lesson = self.lesson
         while lesson is not None and self.state in ("start", "waiting") and self._under_way(lesson):
@@ -254,7 +254,7 @@ class Partner(ScriptedHuman):
         self._since = math.inf
         self._pushes = 0
 
-    def update(self, t: float, robot: CooperativeExecutive) -> None:
+    def update(self, t: float, robot: ExecutiveView) -> None:
         self.update_hand()
         if self.moving and self.state not in ("reaching", "lingering"):
             return
@@ -262,16 +262,16 @@ class Partner(ScriptedHuman):
         if step is not None:
             step(t, robot)
 
-    def _on_start(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_start(self, t: float, robot: ExecutiveView) -> None:
         self.gesture_at("pickup_red", t, seconds=2.0)
         self.state = "lingering"
 
-    def _on_lingering(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_lingering(self, t: float, robot: ExecutiveView) -> None:
         if robot.executing is not None:
             self.after_reaction(t)
             self.state = "noticed"
 
-    def _on_noticed(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_noticed(self, t: float, robot: ExecutiveView) -> None:
         if not self.awake(t):
             return
         blue = self.bench.block_position("blue_block")
@@ -281,7 +281,7 @@ class Partner(ScriptedHuman):
         )
         self.state = "reaching"
 
-    def _on_reaching(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_reaching(self, t: float, robot: ExecutiveView) -> None:
         status, owner = self.status("join_bases")
         if owner is None and status != Status.DONE.value:
             if self.request("claim", "join_bases", t):
@@ -292,26 +292,26 @@ class Partner(ScriptedHuman):
             if t - self._since > self.PATIENCE:
                 self.state = "other"
 
-    def _on_join(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_join(self, t: float, robot: ExecutiveView) -> None:
         self._pushes += 1
         self.play(_push_strokes(self.bench), "push blue")
         self.state = "pushing"
 
-    def _on_pushing(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_pushing(self, t: float, robot: ExecutiveView) -> None:
         if predicates.bases_joined(self.bench.state()) or self._pushes >= self.PUSHES:
             self.retreat()
             self.state = "leaving"
         else:
             self.state = "join"
 
-    def _on_leaving(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_leaving(self, t: float, robot: ExecutiveView) -> None:
         if predicates.bases_joined(self.bench.state()):
             self.complete_role("join_bases", t)
         else:  # gave up: let someone else have the role
             self.request("release", "join_bases", t)
         self.state = "done"
 
-    def _on_other(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_other(self, t: float, robot: ExecutiveView) -> None:
         status, owner = self.status("place_top")
         if owner is None and status != Status.DONE.value and self.request("claim", "place_top", t):
             self.role = "place_top"
@@ -321,18 +321,18 @@ class Partner(ScriptedHuman):
             self.retreat()
             self.state = "done"
 
-    def _on_fetched(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_fetched(self, t: float, robot: ExecutiveView) -> None:
         status, _ = self.status("push_blue")
         if status == Status.DONE.value:
             top = [*_red_top(self.bench), 2 * layout.BASE_HALF[2]]
             self.play([{"action": "place", "to": top, "duration": 3.0}], "place red")
             self.state = "placing"
 
-    def _on_placing(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_placing(self, t: float, robot: ExecutiveView) -> None:
         self.retreat()
         self.state = "leaving_top"
 
-    def _on_leaving_top(self, t: float, robot: CooperativeExecutive) -> None:
+    def _on_leaving_top(self, t: float, robot: ExecutiveView) -> None:
         if predicates.red_on_top(self.bench.state()):
             self.complete_role("place_top", t)
         else:
@@ -386,7 +386,7 @@ class RemoteHuman(ScriptedHuman):
         with self._lock:
             self._target = np.array(point)
 
-    def update(self, t: float, robot: CooperativeExecutive) -> None:
+    def update(self, t: float, robot: ExecutiveView) -> None:
         with self._lock:
             target, self._target = self._target, None
         if target is not None:
@@ -412,7 +412,7 @@ class Student(ScriptedHuman):
         self._seen: dict[str, int] = {}
         self._rested = False
 
-    def update(self, t: float, robot: CooperativeExecutive) -> None:
+    def update(self, t: float, robot: ExecutiveView) -> None:
         self.update_hand()
         if self.state == "start":
             self.state = "watching"
@@ -452,7 +452,7 @@ class Student(ScriptedHuman):
             elif not self.moving:
                 self.state = "about_to"
 
-    def _ready_lesson(self, robot: CooperativeExecutive) -> str | None:
+    def _ready_lesson(self, robot: ExecutiveView) -> str | None:
         """The lesson whose full staging the student has seen, with the arm back at rest
         (reading only the robot's events since the last call)."""
         for e in robot.events[self._read :]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -40,13 +40,18 @@ from cobench.experiments.scenarios.humans import (
     Student,
 )
 from cobench.planning import Mode, RolePlanner, other_agents_force, read_task_view
+from cobench.robot.controller import ArmController
 from cobench.runtime.bus import Bus, InProcessBus
+from cobench.runtime.clock import stamp_seconds
+from cobench.runtime.distributed.tree import PatientTaskTree
 from cobench.runtime.executive import (
     ArmReading,
     CooperativeExecutive,
     ExecutiveParams,
+    ExecutiveView,
     NodePlan,
     Senses,
+    TaskTreePort,
     keyframe_positions,
     plan_nodes,
     zero_force,
@@ -56,9 +61,9 @@ from cobench.runtime.tasktree.manager import TaskTreeManager
 from cobench.runtime.tasktree.store import TaskStore
 from cobench.sim import layout, predicates
 from cobench.sim.separation import ProximitySensor
-from cobench.sim.skill_world import BenchWorld, world_solver
+from cobench.sim.skill_world import BenchWorld, arm_solver
 from cobench.sim.workbench import Workbench
-from cobench.skills.features import retarget
+from cobench.skills.features import World, retarget
 from cobench.skills.library import shipped_library
 from cobench.socialforce import SocialForceField, SocialForceParams
 from cobench.tasks import Status, TaskTree, load_task_definition, snapshot_node
@@ -88,7 +93,9 @@ ROBOT_START = {"fig4": 0.0, "fig5": 1.0, "fig6": 0.0}
 """When the robot's executive starts (s): in fig5 the partner is already at the table."""
 
 
-def _goal_check(bench: Workbench) -> Callable[[str], bool | None]:
+def goal_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bool | None]:
+    """The executive's ``confirm``: whether a construction skill node's goal holds in the
+    world as ``state()`` gives it now (``None`` for a node without a predicate)."""
     checks: dict[str, Callable[[predicates.WorldState], bool]] = {
         "locate_blue": lambda s: predicates.block_reached(s, "right_arm", "blue_block", 0.09),
         "push_blue": predicates.bases_joined,
@@ -98,17 +105,70 @@ def _goal_check(bench: Workbench) -> Callable[[str], bool | None]:
 
     def confirm(node: str) -> bool | None:
         check = checks.get(node)
-        return None if check is None else check(bench.state())
+        return None if check is None else check(state())
 
     return confirm
 
 
-def task_plans() -> dict[str, NodePlan]:
-    """How the construction task's skill nodes run with the shipped skills."""
+def lesson_order(config: ScenarioConfig) -> tuple[str, ...] | None:
+    """What the robot teaches, in order (instructor), or its preferred order (``None``)."""
+    if config.order is None and config.mode is Mode.INSTRUCTOR:
+        return FIG6_LESSONS
+    return config.order
+
+
+def robot_executive(
+    config: ScenarioConfig,
+    tree: TaskTreePort,
+    plans: Mapping[str, NodePlan],
+    controllers: Mapping[str, ArmController],
+    world: World,
+    state: Callable[[], predicates.WorldState],
+) -> CooperativeExecutive:
+    """The scenario robot's executive, the same wherever it runs: in the episode's process
+    or as its own node (``cobench node executive``). ``state`` gives the world predicates
+    their snapshot; IK needs no simulator (:func:`arm_solver`)."""
+    planner_mode = Mode.PEER if config.policy is Policy.RANDOM else config.mode
+    params = ExecutiveParams(pause_when_stale=config.policy is not Policy.RANDOM, round_pause=1.5)
+    rest = shipped_library().load("rest")
+    return CooperativeExecutive(
+        ROBOT,
+        RolePlanner(planner_mode),
+        tree,
+        plans,
+        controllers,
+        world,
+        {arm: arm_solver(arm) for arm in layout.ARM_NAMES},
+        layout.arm_base_pose,
+        {arm: retarget(rest, arm) for arm in layout.ARM_NAMES},
+        confirm=goal_check(state),
+        order=lesson_order(config),
+        params=params,
+        seed=config.seed,
+    )
+
+
+def social_force_params(config: ScenarioConfig) -> SocialForceParams:
+    """The estimator's parameters for ``config`` (``lead = 2`` for the lead2 baseline)."""
+    return SocialForceParams(lead=2.0 if config.policy is Policy.LEAD2 else 1.0)
+
+
+def plans_of(snapshot: Mapping[str, Any]) -> dict[str, NodePlan]:
+    """How the skill nodes of a construction task snapshot run with the shipped skills."""
     library = shipped_library()
-    view = read_task_view(TaskTree(load_task_definition(TASK)).snapshot())
+    view = read_task_view(snapshot)
     skills = {leaf.skill: library.load(leaf.skill) for leaf in view.leaves.values()}
     return plan_nodes(view, skills)
+
+
+def task_plans() -> dict[str, NodePlan]:
+    """How the construction task's skill nodes run with the shipped skills."""
+    return plans_of(TaskTree(load_task_definition(TASK)).snapshot())
+
+
+RobotFactory = Callable[["Episode"], ExecutiveView]
+"""Builds an episode's robot from the episode (its bench, bus and plans): a remote one, in
+a distributed run."""
 
 
 class Episode:
@@ -122,27 +182,41 @@ class Episode:
             bus by default; the demo shares its bus with the web gateway).
         human: ``"scripted"`` (the scenario's reactive human) or ``"remote"`` (the hand
             goes where :meth:`command_hand` says: a person at the browser).
+        robot: builds the robot agent instead of the in-process executive (a distributed
+            run's proxy of ``cobench node executive``); ``None``: the executive runs here.
+
+    With ``database=None`` the episode starts no task tree manager: one must serve on
+    ``bus`` already (``cobench node taskmanager``), with a fresh tree.
     """
 
     def __init__(
         self,
         config: ScenarioConfig,
-        database: Path,
+        database: Path | None,
         *,
         bus: Bus | None = None,
         human: str = "scripted",
+        robot: RobotFactory | None = None,
     ) -> None:
         if human not in ("scripted", "remote"):
             raise ValueError(f"human must be 'scripted' or 'remote', got {human!r}")
+        if database is None and bus is None:
+            raise ValueError("an episode without its own manager (database=None) needs a bus")
         try:
-            self._build(config, database, bus, human)
+            self._build(config, database, bus, human, robot)
         except BaseException:
             self.close()  # nothing half-built outlives a failed start
             raise
 
-    def _build(self, config: ScenarioConfig, database: Path, bus: Bus | None, human: str) -> None:
+    def _build(
+        self,
+        config: ScenarioConfig,
+        database: Path | None,
+        bus: Bus | None,
+        human: str,
+        robot: RobotFactory | None,
+    ) -> None:
         self.config = config
-        mode = config.mode
         seed = config.seed
         self.bench = bench = Workbench(seed=seed)
         for block, dx, dy in config.variation.block_shifts:
@@ -151,43 +225,31 @@ class Episode:
         self.definition = load_task_definition(TASK)
         self.bus: Bus = InProcessBus() if bus is None else bus
         self._owns_bus = bus is None
-        database.unlink(missing_ok=True)
-        for suffix in ("-wal", "-shm"):
-            database.with_name(database.name + suffix).unlink(missing_ok=True)
-        self.store = TaskStore(database, synchronous="NORMAL")
-        self.manager = TaskTreeManager(self.definition, self.store, self.bus).start()
-        self.robot_tree = TaskTreeClient(self.bus)
-        self.human_tree = TaskTreeClient(self.bus)
-        library = shipped_library()
-        view = read_task_view(self.manager.snapshot())
-        skills = {leaf.skill: library.load(leaf.skill) for leaf in view.leaves.values()}
-        self.plans = plans = plan_nodes(view, skills)
+        self.manager: TaskTreeManager | None = None
+        if database is not None:
+            database.unlink(missing_ok=True)
+            for suffix in ("-wal", "-shm"):
+                database.with_name(database.name + suffix).unlink(missing_ok=True)
+            self.store = TaskStore(database, synchronous="NORMAL")
+            self.manager = TaskTreeManager(self.definition, self.store, self.bus).start()
+        self.robot_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(self.bus)
+        self.human_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(self.bus)
+        if self.manager is None:  # a manager in another process may restart: ask again
+            self.robot_tree = PatientTaskTree(self.robot_tree)
+            self.human_tree = PatientTaskTree(self.human_tree)
+        self.plans = plans = plans_of(self._snapshot())
         world = BenchWorld(bench)
-        lead = 2.0 if config.policy is Policy.LEAD2 else 1.0
-        self.field = SocialForceField(SocialForceParams(lead=lead))
-        planner_mode = Mode.PEER if config.policy is Policy.RANDOM else mode
-        order = config.order
-        if order is None and mode is Mode.INSTRUCTOR:
-            order = FIG6_LESSONS
-        self.lessons = tuple(order) if order is not None else ()
-        params = ExecutiveParams(
-            pause_when_stale=config.policy is not Policy.RANDOM, round_pause=1.5
-        )
-        self.robot = CooperativeExecutive(
-            ROBOT,
-            RolePlanner(planner_mode),
-            self.robot_tree,
-            plans,
-            {arm: bench.arm(arm) for arm in layout.ARM_NAMES},
-            world,
-            {arm: world_solver(bench, arm) for arm in layout.ARM_NAMES},
-            layout.arm_base_pose,
-            {arm: retarget(skills["rest"], arm) for arm in layout.ARM_NAMES},
-            confirm=_goal_check(bench),
-            order=order,
-            params=params,
-            seed=seed,
-        )
+        self.world = world
+        self.field = SocialForceField(social_force_params(config))
+        self.lessons = lesson_order(config) or ()
+        self.robot: ExecutiveView
+        if robot is None:
+            controllers = {arm: bench.arm(arm) for arm in layout.ARM_NAMES}
+            self.robot = robot_executive(
+                config, self.robot_tree, plans, controllers, world, bench.state
+            )
+        else:
+            self.robot = robot(self)
         rng = np.random.default_rng([seed, 1])
         self.sample_rng = np.random.default_rng([seed, 2])
 
@@ -222,6 +284,9 @@ class Episode:
         self.on_sample: Callable[[str, float, np.ndarray], None] | None = None
         """Called with every hand sample the social force field gets (agent, t, position):
         a recorder keeps them, so each decision's force can be rebuilt."""
+        self.on_tick: Callable[[float], None] | None = None
+        """Called with the time of every tick, right after the physics step (a distributed
+        run publishes it on ``/clock``)."""
 
     def close(self) -> None:
         """Stop the manager and free the simulator (and the bus, if the episode made it).
@@ -230,6 +295,9 @@ class Episode:
             client = self.__dict__.get(part)
             if client is not None:
                 client.close()
+        robot = self.__dict__.get("robot")
+        if robot is not None and hasattr(robot, "close"):
+            robot.close()
         for part, action in (("manager", "stop"), ("store", "close"), ("bench", "close")):
             thing = self.__dict__.get(part)
             if thing is not None:
@@ -271,7 +339,9 @@ class Episode:
             return False
         config, bench = self.config, self.bench
         bench.step(TICK)
-        t = bench.time
+        t = stamp_seconds(bench.time)  # as every node on a bus sees it (runtime.clock)
+        if self.on_tick is not None:
+            self.on_tick(t)
         self.human.update(t, self.robot)
         self._drain_human()
         self._sample_hand(t)
@@ -401,8 +471,14 @@ class Episode:
             str(self.definition.root.id) if self.config.mode is not Mode.INSTRUCTOR else "lessons"
         )
 
+    def _snapshot(self) -> dict[str, Any]:
+        """The task tree now: the manager's own, or the remote manager's."""
+        if self.manager is not None:
+            return self.manager.snapshot()
+        return self.robot_tree.snapshot()
+
     def _completed(self) -> bool:
-        snapshot = self.manager.snapshot()
+        snapshot = self._snapshot()
         if self.config.mode is Mode.INSTRUCTOR and self.config.policy is not Policy.RANDOM:
             return all(
                 snapshot_node(snapshot, node)["status"] == Status.DONE.value

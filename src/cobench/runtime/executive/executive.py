@@ -69,6 +69,35 @@ class TaskTreePort(Protocol):
     def snapshot(self) -> dict[str, Any]: ...
 
 
+class ExecutiveView(Protocol):
+    """What the rest of an episode sees of a robot's executive, wherever it runs: this
+    process's :class:`CooperativeExecutive`, or a proxy of one in another process
+    (``cobench.runtime.distributed.RemoteExecutive``)."""
+
+    @property
+    def events(self) -> list[Event]:
+        """Everything done or seen, oldest first."""
+        ...
+
+    @property
+    def executing(self) -> str | None:
+        """The skill node being executed for the task, if any."""
+        ...
+
+    @property
+    def done_order(self) -> list[str]:
+        """Skill nodes completed by executing them, in order."""
+        ...
+
+    def job(self, arm: str) -> tuple[Work, str | None] | None:
+        """What ``arm`` is doing: (work, node), or ``None`` when idle."""
+        ...
+
+    def tick(self, senses: Senses) -> list[Event]:
+        """One control cycle; the events it produced."""
+        ...
+
+
 @dataclass(frozen=True, slots=True)
 class ArmReading:
     """What the robot senses about one arm: hand-to-arm distance (m) and arm speed (m/s)."""

@@ -3,8 +3,10 @@
 Kinds: ``taskmanager`` (the task tree manager, as ``cobench taskmanager``), ``social-force``
 (hand positions in, ``/social_force/<agent>`` out), ``hand-tracker`` (point clouds from an MCAP
 recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the rosbridge
-WebSocket gateway onto the bus) and ``planner`` (hand samples and the task tree in,
-``/planner/decision`` out).
+WebSocket gateway onto the bus), ``planner`` (hand samples and the task tree in,
+``/planner/decision`` out), and a scenario's two halves, ``sim`` (the workbench and the
+scripted human; the clock) and ``executive`` (the robot's executive, stepped by ``sim``): see
+``cobench.experiments.scenarios.distributed``.
 
 Every node joins the bus the same way. ``--listen`` (repeatable) is where it accepts
 connections: by default an ephemeral loopback port, so that peers told about it (Zenoh's gossip)
@@ -45,7 +47,15 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 EPHEMERAL = "tcp/127.0.0.1:0"
 """Where a node listens unless told: any free loopback port."""
 
-KINDS = ("taskmanager", "social-force", "hand-tracker", "gateway", "planner")
+KINDS = (
+    "taskmanager",
+    "social-force",
+    "hand-tracker",
+    "gateway",
+    "planner",
+    "sim",
+    "executive",
+)
 """The node kinds, as ``cobench node KIND`` takes them."""
 
 
@@ -97,6 +107,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     force.add_argument("--agent", default="human", help="whose hand it is (default human)")
     force.add_argument("--dims", type=int, choices=[2, 3], default=2, help="2: the table plane")
     force.add_argument("--source", default="/hand/position", help="the hand topic")
+    force.add_argument(
+        "--lead", type=float, default=1.0, help="inertia steps the ellipse is projected (1)"
+    )
+    force.add_argument(
+        "--sim-time",
+        action="store_true",
+        help="simulation: also publish the estimate at every /clock tick (reliably)",
+    )
     _bus_arguments(force)
     force.set_defaults(handler=run_social_force)
 
@@ -172,6 +190,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
     planner.add_argument("--library", help="skill library directory (default: shipped skills)")
     _bus_arguments(planner)
     planner.set_defaults(handler=run_planner)
+
+    from cobench.experiments.scenarios.distributed import add_node_kinds
+
+    add_node_kinds(kinds, _bus_arguments)  # sim and executive: a scenario's two halves
 
 
 def _bus_arguments(parser: argparse.ArgumentParser, listen_help: str | None = None) -> None:
@@ -280,6 +302,14 @@ def _serve_until(
     return 0
 
 
+NodeHandle = _Node
+"""What a node's ``start`` gives back to :func:`serve`: its ``close``, and an event set when
+it ended by itself (``None``: it runs until stopped)."""
+
+serve = _serve
+"""Check, open the bus, start a node, wait for a signal or its end, stop it: the exit code."""
+
+
 def run_taskmanager(args: argparse.Namespace) -> int:
     """``cobench taskmanager`` with these arguments."""
     from cobench.runtime.tasktree.commands import run_manager
@@ -287,7 +317,11 @@ def run_taskmanager(args: argparse.Namespace) -> int:
     listen, connect = endpoints(args)
     return run_manager(
         argparse.Namespace(
-            task=args.task, db=args.db, listen=list(listen), connect=list(connect), token=args.token
+            task=args.task,
+            db=args.db,
+            listen=list(listen),
+            connect=list(connect),
+            token=args.token,
         )
     )
 
@@ -298,7 +332,12 @@ def run_social_force(args: argparse.Namespace) -> int:
     def start(bus: Bus, stop: threading.Event) -> _Node:
         from cobench.runtime.nodes.social_force import SocialForceNode
 
-        node = SocialForceNode(bus, args.agent, dims=args.dims, source=args.source)
+        from cobench.socialforce import SocialForceParams
+
+        params = SocialForceParams(lead=args.lead)
+        node = SocialForceNode(
+            bus, args.agent, params, dims=args.dims, source=args.source, sim_time=args.sim_time
+        )
         return _Node(node.close)
 
     return _serve(args, start, f"{args.source} -> /social_force/{args.agent}")

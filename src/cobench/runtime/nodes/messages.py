@@ -99,11 +99,16 @@ class EllipseMessage(msgspec.Struct, frozen=True):
 
 
 class SocialForceMessage(msgspec.Struct, frozen=True):
-    """An agent's social force on ``/social_force/<agent>`` at time ``t`` (None: no force)."""
+    """An agent's social force on ``/social_force/<agent>`` at time ``t`` (None: no force).
+
+    ``newest`` is the stamp of the newest sample the estimate has taken (None: none yet): with
+    ``t``, it says exactly which estimate this is (``cobench.runtime.distributed.ForceFeed``
+    waits for the one a tick needs)."""
 
     agent: str
     t: float
     ellipse: EllipseMessage | None
+    newest: float | None = None
 
 
 def social_force_topic(agent: str) -> str:

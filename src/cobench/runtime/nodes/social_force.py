@@ -1,16 +1,22 @@
 """The social force node (paper §III-B): an agent's hand samples in, its ellipse out.
 
 Subscribes to the agent's hand positions (``/hand/position`` by default) and, for every
-message, publishes ``/social_force/<agent>``: ``{"agent", "t", "ellipse"}`` with the ellipse
-of the samples in the window ending at the message's stamp, or ``null`` when there are too
-few (so the force fades out by itself once the hand is lost). Only fresh detections feed the
-estimator: a stale sample, or a repeat of the last point (confidence 0), does not.
+message, publishes ``/social_force/<agent>``: ``{"agent", "t", "ellipse", "newest"}`` with the
+ellipse of the samples in the window ending at the message's stamp, or ``null`` when there are
+too few (so the force fades out by itself once the hand is lost). Only fresh detections feed
+the estimator: a stale sample, or a repeat of the last point (confidence 0), does not.
+
+In simulation (``sim_time=True``, ``cobench node social-force --sim-time``) it also follows
+``/clock`` and publishes the estimate at every tick, its window ending at the tick's time:
+the force an executive deciding at that tick uses. These messages are sent reliably (a
+lockstep executive waits for them); hardware streams stay lossy.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from typing import Any
 
 import numpy as np
 
@@ -52,6 +58,7 @@ class SocialForceNode:
         params: the estimator's parameters.
         dims: 2 for the table plane (x, y of the hand), 3 for space.
         source: the topic of the agent's hand positions.
+        sim_time: also publish at every ``/clock`` tick (simulation; see the module doc).
     """
 
     def __init__(
@@ -62,6 +69,7 @@ class SocialForceNode:
         *,
         dims: int = 2,
         source: str = HAND_TOPIC,
+        sim_time: bool = False,
     ) -> None:
         if dims not in (2, 3):
             raise ValueError(f"dims must be 2 (the table plane) or 3, got {dims!r}")
@@ -78,11 +86,39 @@ class SocialForceNode:
         """Messages dropped as malformed or out of order."""
         self.last: SocialForceMessage | None = None
         """The last message published."""
+        self._lossy = not sim_time
         self._subscription = bus.subscribe(self.source, self._on_payload)
+        self._clock: Any = None
+        if sim_time:
+            from cobench.runtime.clock import SimClock  # clock imports this package's messages
+
+            self._clock = SimClock(bus, self.on_clock, restart_after=RESTART_AFTER)
 
     def close(self) -> None:
         """Stop listening."""
         self._subscription.close()
+        if self._clock is not None:
+            self._clock.close()
+
+    def on_clock(self, t: float) -> SocialForceMessage:
+        """Publish the estimate at simulated time ``t`` (a new simulation clears it)."""
+        with self._lock:
+            newest = self.estimator.newest_time
+            if newest is not None and newest - t >= RESTART_AFTER:
+                log.info("social force node (%s): the clock went back, restarting", self.agent)
+                self.estimator.clear()
+            return self._publish(t)
+
+    def _publish(self, t: float) -> SocialForceMessage:
+        newest = self.estimator.newest_time
+        ellipse = self.estimator.ellipse(t) if newest is not None else None
+        out = SocialForceMessage(
+            agent=self.agent, t=t, ellipse=ellipse_message(ellipse), newest=newest
+        )
+        self.bus.publish(self.topic, encode(out), lossy=self._lossy)
+        self.published += 1
+        self.last = out
+        return out
 
     def _on_payload(self, payload: bytes) -> None:
         try:
@@ -120,9 +156,4 @@ class SocialForceNode:
             if not message.stale and message.confidence > 0:
                 position = np.array(message.position()[: self.dims], dtype=np.float64)
                 self.estimator.add(t, position)
-            ellipse = self.estimator.ellipse(t) if self.estimator.newest_time is not None else None
-            out = SocialForceMessage(agent=self.agent, t=t, ellipse=ellipse_message(ellipse))
-            self.bus.publish(self.topic, encode(out), lossy=True)
-            self.published += 1
-            self.last = out
-            return out
+            return self._publish(t)

@@ -27,7 +27,7 @@ import numpy as np
 from cobench.planning import Decision, Observation
 from cobench.runtime.bus import Bus
 from cobench.runtime.codec import encode
-from cobench.runtime.executive import zero_force
+from cobench.runtime.executive import CooperativeExecutive, zero_force
 from cobench.runtime.nodes.messages import HAND_TOPIC, Time
 from cobench.runtime.recording.observation import (
     ZERO_FORCE_RECORD,
@@ -113,12 +113,15 @@ class EpisodePublisher:
             field = episode.field
             self._windows = HandWindows(field.params, field.dims)
             episode.on_sample = self._windows.add
-        episode.robot.on_decision = self._on_decision
+        robot = episode.robot
+        self._robot = robot if isinstance(robot, CooperativeExecutive) else None
+        if self._robot is not None:  # a remote executive publishes its own decisions
+            self._robot.on_decision = self._on_decision
 
     def close(self) -> None:
         """Stop publishing decisions (remove the hooks)."""
-        if self.episode.robot.on_decision == self._on_decision:
-            self.episode.robot.on_decision = None
+        if self._robot is not None and self._robot.on_decision == self._on_decision:
+            self._robot.on_decision = None
         if self._windows is not None and self.episode.on_sample == self._windows.add:
             self.episode.on_sample = None
 

@@ -1,0 +1,484 @@
+"""A scenario with every part in its own process: ``cobench run fig4|fig5|fig6 --distributed``.
+
+Four nodes on a Zenoh bus, each a ``cobench node`` process under the launcher's supervisor
+(:class:`cobench.runtime.launch.Supervisor`):
+
+- ``taskmanager``: the task tree manager, its SQLite file in a temporary folder;
+- ``social-force --sim-time``: the human's social force from the hand samples, an estimate
+  at every ``/clock`` tick (not for the random baseline, which decides on no force);
+- ``executive``: the robot's cooperative executive (:func:`robot_executive`), driving the
+  simulator's arms through the lockstep call (:mod:`cobench.runtime.distributed.lockstep`);
+- ``sim``: the workbench (MuJoCo), the scripted human and the episode's bookkeeping. It is
+  the clock: each tick it publishes ``/clock``, then the hand sample (``/hand/position``),
+  then steps the executive; the task tree it reaches over the bus like everyone else.
+
+Because the simulator waits for the executive at every tick, and the executive decides on the
+social force node's estimate for exactly that tick, the episode is the embedded one to the
+bit: the same seed gives the same JSON, plus ``"processes"`` (one entry per node process).
+A node killed mid-run stops the world until the supervisor has it back: the manager comes
+back from SQLite (requests asked again under their ids), a new executive reconciles
+(:class:`~cobench.runtime.distributed.ExecutiveHost`), a new social force node starts from
+an empty window. The simulator itself holds the world: if it dies, the run fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobench.experiments.scenarios.config import SCENARIOS, Policy, ScenarioConfig, ScenarioResult
+from cobench.experiments.scenarios.runner import (
+    ROBOT,
+    TASK,
+    Episode,
+    plans_of,
+    robot_executive,
+    social_force_params,
+)
+from cobench.runtime.bus import Bus, ServiceUnavailableError
+from cobench.runtime.clock import CLOCK_TOPIC, clock_message
+from cobench.runtime.codec import MessageError, decode, encode
+from cobench.runtime.distributed import (
+    ExecutiveHost,
+    ForceFeed,
+    PatientTaskTree,
+    RemoteArm,
+    RemoteExecutive,
+    status_service,
+)
+from cobench.runtime.nodes.messages import (
+    HAND_TOPIC,
+    HandPosition,
+    Header,
+    Point,
+    SocialForceMessage,
+    Time,
+    social_force_topic,
+)
+from cobench.runtime.tasktree.client import TaskTreeClient
+from cobench.sim import layout
+from cobench.sim.predicates import WorldState
+from cobench.sim.workbench import Workbench
+
+FloatArray = NDArray[np.float64]
+
+HUMAN = "human"
+
+STARTUP = 60.0
+"""Seconds the simulator waits for the other nodes to come up."""
+
+
+# -- the scenario's configuration on a command line --------------------------------------------
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """The episode's options, shared by the ``sim`` and ``executive`` nodes."""
+    parser.add_argument("scenario", choices=list(SCENARIOS), help="which figure")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
+    parser.add_argument("--policy", choices=[p.value for p in Policy], default=Policy.SOCIAL.value)
+    parser.add_argument("--max-time", type=float, default=120.0, help="simulated seconds")
+    parser.add_argument("--order", help="fig6: skill node ids to teach, comma-separated")
+
+
+def scenario_arguments(config: ScenarioConfig) -> list[str]:
+    """The command-line form of ``config`` (its variation and dropout must be the defaults)."""
+    if (
+        config.hand_dropout is not None
+        or config.variation.to_dict() != type(config.variation)().to_dict()
+    ):
+        raise ValueError("a distributed run plays the nominal human: no variation, no dropout")
+    args = [config.scenario, "--seed", str(config.seed), "--policy", config.policy.value]
+    args += ["--max-time", repr(config.max_time)]
+    if config.order is not None:
+        args += ["--order", ",".join(config.order)]
+    return args
+
+
+def config_of(args: argparse.Namespace) -> ScenarioConfig:
+    """The episode the arguments describe; ``ValueError`` if they are inconsistent."""
+    order = None
+    if args.order is not None:
+        order = tuple(part.strip() for part in args.order.split(",") if part.strip())
+    return ScenarioConfig(
+        args.scenario,
+        seed=args.seed,
+        policy=Policy(args.policy),
+        order=order,
+        max_time=args.max_time,
+    )
+
+
+def _summary(config: ScenarioConfig) -> dict[str, Any]:
+    return {
+        "scenario": config.scenario,
+        "seed": config.seed,
+        "policy": config.policy.value,
+        "order": None if config.order is None else list(config.order),
+        "max_time": config.max_time,
+    }
+
+
+# -- the world as it crosses the bus -------------------------------------------------------------
+
+
+def world_message(bench: Workbench) -> dict[str, Any]:
+    """The world the executive reads, now (JSON; every float exact)."""
+    state = bench.state()
+
+    def lists(mapping: Mapping[str, FloatArray]) -> dict[str, list[float]]:
+        return {name: [float(v) for v in value] for name, value in mapping.items()}
+
+    return {
+        "t": state.t,
+        "blocks": lists(state.blocks),
+        "block_quats": lists(state.block_quats),
+        "end_effectors": lists(state.end_effectors),
+        "hand": [float(v) for v in state.hand],
+    }
+
+
+def world_state(world: Mapping[str, Any]) -> WorldState:
+    """The ``WorldState`` of a :func:`world_message`."""
+
+    def arrays(mapping: Mapping[str, list[float]]) -> dict[str, FloatArray]:
+        return {name: np.array(value, dtype=np.float64) for name, value in mapping.items()}
+
+    return WorldState(
+        t=float(world["t"]),
+        blocks=arrays(world["blocks"]),
+        block_quats=arrays(world["block_quats"]),
+        end_effectors=arrays(world["end_effectors"]),
+        hand=np.array(world["hand"], dtype=np.float64),
+    )
+
+
+class SnapshotWorld:
+    """The blocks of the latest tick's world, as a ``cobench.skills.features.World``."""
+
+    def __init__(self, world: Mapping[str, Any]) -> None:
+        self.world = world
+
+    def object_position(self, name: str) -> FloatArray:
+        """Centre of block ``name`` (m); ``KeyError`` listing the blocks if unknown."""
+        blocks = self.world.get("blocks", {})
+        if name not in blocks:
+            raise KeyError(f"no object {name!r} in the world; the blocks are {sorted(blocks)}")
+        return np.array(blocks[name], dtype=np.float64)
+
+
+# -- the executive node ------------------------------------------------------------------------
+
+
+def start_executive(bus: Bus, config: ScenarioConfig) -> ExecutiveHost:
+    """Serve the scenario robot's executive on ``bus`` (the task tree manager must be up)."""
+    tree = PatientTaskTree(TaskTreeClient(bus), patience=STARTUP)
+    plans = plans_of(tree.snapshot())
+    feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN)
+
+    def build(arms: Mapping[str, RemoteArm], world: dict[str, Any]) -> Any:
+        return robot_executive(
+            config, tree, plans, arms, SnapshotWorld(world), lambda: world_state(world)
+        )
+
+    host = ExecutiveHost(
+        bus,
+        ROBOT,
+        layout.ARM_NAMES,
+        build,
+        tree,
+        force=None if feed is None else feed.at,
+        status={"config": _summary(config)},
+    )
+    if feed is not None:
+        close = host.close
+
+        def close_all() -> None:
+            close()
+            feed.close()
+
+        host.close = close_all  # type: ignore[method-assign]
+    return host
+
+
+# -- the simulator node ------------------------------------------------------------------------
+
+
+class SimRun:
+    """The simulator's episode on a bus with the other nodes: waits for them, plays the
+    episode tick by tick, publishing ``/clock`` and the hand, and keeps the result.
+
+    Args:
+        bus: the bus the other nodes are on.
+        config: the episode.
+        startup: seconds to wait for the other nodes.
+    """
+
+    def __init__(self, bus: Bus, config: ScenarioConfig, *, startup: float = STARTUP) -> None:
+        self.bus = bus
+        self.config = config
+        self.startup = startup
+        self.result: ScenarioResult | None = None
+        self.error: str | None = None
+        self._stop = threading.Event()
+
+    def stop(self) -> None:
+        """End the episode at the next tick."""
+        self._stop.set()
+
+    def wait_for_nodes(self) -> None:
+        """Until the manager (with a fresh tree), the executive (running this episode) and,
+        unless the policy needs no force, the social force node answer; ``RuntimeError``
+        saying which did not."""
+        deadline = time.monotonic() + self.startup
+        tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
+        version = int(tree.snapshot()["version"])
+        if version != 0:
+            raise RuntimeError(
+                f"the task tree manager's tree is at version {version}, not fresh: start it "
+                "with a new --db for a new episode"
+            )
+        status = self._executive_status(deadline)
+        wanted = _summary(self.config)
+        if status.get("config") != wanted:
+            raise RuntimeError(
+                f"the executive node runs {status.get('config')}, this simulator {wanted}: "
+                "start both with the same scenario arguments"
+            )
+        if self.config.policy is not Policy.RANDOM:
+            self._social_force_ready(deadline)
+
+    def _executive_status(self, deadline: float) -> dict[str, Any]:
+        while True:
+            try:
+                reply = self.bus.call(status_service(ROBOT), b"{}", 2.0)
+                status: dict[str, Any] = decode(reply)
+                return status
+            except (ServiceUnavailableError, MessageError):
+                if time.monotonic() >= deadline or self._stop.is_set():
+                    raise RuntimeError(
+                        f"no executive node answered {status_service(ROBOT)} within "
+                        f"{self.startup:g} s"
+                    ) from None
+
+    def _social_force_ready(self, deadline: float) -> None:
+        """Publish ``/clock`` 0 until the social force node answers with its estimate."""
+        seen = threading.Event()
+
+        def on_force(payload: bytes) -> None:
+            try:
+                if decode(payload, SocialForceMessage).t == 0.0:
+                    seen.set()
+            except MessageError:
+                pass
+
+        subscription = self.bus.subscribe(social_force_topic(HUMAN), on_force)
+        try:
+            while not seen.wait(0.1):
+                if time.monotonic() >= deadline or self._stop.is_set():
+                    raise RuntimeError(
+                        f"no social force node (--sim-time) answered /clock within "
+                        f"{self.startup:g} s"
+                    )
+                self.bus.publish(CLOCK_TOPIC, clock_message(0.0))
+        finally:
+            subscription.close()
+
+    def run(self) -> ScenarioResult:
+        """Wait for the nodes, play the episode, keep and return its result."""
+        self.wait_for_nodes()
+        bus = self.bus
+
+        def robot(episode: Episode) -> RemoteExecutive:
+            def sample_time() -> float | None:
+                last = episode.last_sample
+                return None if last is None else last[0]
+
+            return RemoteExecutive(
+                bus,
+                ROBOT,
+                {arm: episode.bench.arm(arm) for arm in layout.ARM_NAMES},
+                lambda: world_message(episode.bench),
+                sample_time,
+                lambda: episode.bench.time,
+            )
+
+        episode = Episode(self.config, None, bus=bus, robot=robot)
+        try:
+            episode.on_tick = lambda t: bus.publish(CLOCK_TOPIC, clock_message(t))
+
+            def publish_sample(agent: str, t: float, xy: FloatArray) -> None:
+                z = float(episode.bench.hand_position()[2])
+                hand = HandPosition(
+                    header=Header(stamp=Time.from_seconds(t)),
+                    point=Point(float(xy[0]), float(xy[1]), z),
+                    confidence=1.0,
+                    stale=False,
+                )
+                bus.publish(HAND_TOPIC, encode(hand))
+
+            episode.on_sample = publish_sample
+            while not self._stop.is_set() and episode.step():
+                pass
+            self.result = episode.result()
+            return self.result
+        finally:
+            episode.close()
+
+
+# -- the two node kinds ------------------------------------------------------------------------
+
+
+def add_node_kinds(kinds: Any, bus_arguments: Any) -> None:
+    """Add ``sim`` and ``executive`` to the ``cobench node`` kinds."""
+    sim = kinds.add_parser(
+        "sim",
+        help="the simulated workbench and scripted human of a scenario; the clock",
+        description="Plays a scenario's episode (MuJoCo workbench, scripted human) with the "
+        "other nodes: publishes /clock and /hand/position every tick and steps the executive "
+        "node in lockstep. Waits for a task tree manager with a fresh tree, the executive "
+        "node (same scenario arguments) and, unless --policy random, a social force node "
+        "with --sim-time. Writes the episode's JSON (as cobench run --json) to --result and "
+        "exits 0 once the episode has ended.",
+    )
+    add_scenario_arguments(sim)
+    sim.add_argument("--result", type=Path, help="where to write the episode's JSON")
+    bus_arguments(sim)
+    sim.set_defaults(handler=run_sim_node)
+
+    executive = kinds.add_parser(
+        "executive",
+        help="the robot's cooperative executive of a scenario, stepped by the sim node",
+        description="Serves /executive/robot/tick: the robot's planner and executive, "
+        "driving the sim node's arms and the task tree, on the social force node's estimate "
+        "for each tick. Takes the sim node's scenario arguments.",
+    )
+    add_scenario_arguments(executive)
+    bus_arguments(executive)
+    executive.set_defaults(handler=run_executive_node)
+
+
+def run_executive_node(args: argparse.Namespace) -> int:
+    """The executive node until SIGINT or SIGTERM."""
+    from cobench.runtime.nodes.commands import NodeHandle, serve
+
+    holder: dict[str, ScenarioConfig] = {}
+
+    def check() -> None:
+        holder["config"] = config_of(args)
+
+    def start(bus: Bus, stop: threading.Event) -> NodeHandle:
+        host = start_executive(bus, holder["config"])
+        return NodeHandle(host.close)
+
+    return serve(args, start, f"{args.scenario} robot executive", check)
+
+
+def run_sim_node(args: argparse.Namespace) -> int:
+    """The sim node until its episode ends (exit 0), fails (exit 1) or is stopped."""
+    from cobench.runtime.nodes.commands import NodeHandle, serve
+
+    holder: dict[str, Any] = {}
+
+    def check() -> None:
+        holder["config"] = config_of(args)
+        if args.result is not None and not args.result.parent.is_dir():
+            raise ValueError(f"--result: no folder {args.result.parent}")
+
+    def start(bus: Bus, stop: threading.Event) -> NodeHandle:
+        run = SimRun(bus, holder["config"])
+        holder["run"] = run
+        done = threading.Event()
+
+        def play() -> None:
+            try:
+                result = run.run()
+                if args.result is not None:
+                    _write_atomically(args.result, json.dumps(result.to_dict()))
+                verdict = "completed" if result.completed else "did not complete"
+                print(f"sim: episode {verdict} at {result.sim_time:.2f} s", flush=True)
+            except Exception as error:
+                run.error = str(error)
+                print(f"cobench node sim: {error}", file=sys.stderr, flush=True)
+            finally:
+                done.set()
+
+        thread = threading.Thread(target=play, name="episode", daemon=True)
+        thread.start()
+
+        def close() -> None:
+            run.stop()
+            thread.join(timeout=30.0)
+
+        return NodeHandle(close, done)
+
+    code = serve(args, start, f"{args.scenario} workbench, the clock", check)
+    run = holder.get("run")
+    if code == 0 and run is not None and (run.error is not None or run.result is None):
+        return 1
+    return code
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(text + "\n")
+    os.replace(partial, path)
+
+
+# -- cobench run --distributed -----------------------------------------------------------------
+
+
+def free_port() -> int:
+    """A free TCP port on loopback (for the launcher's seed endpoint)."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+def run_distributed(config: ScenarioConfig, *, log: IO[str] | None = None) -> dict[str, Any]:
+    """Play ``config`` with each node in its own process; the ``cobench run --json`` object
+    plus ``"processes"``. The nodes' log lines (``[name] ...``) go to ``log`` (stderr).
+    ``RuntimeError`` if the episode did not run to its end (the simulator failed)."""
+    from cobench.runtime.launch import LaunchSpec, NodeSpec, Restart, Supervisor, kind_command
+    from cobench.runtime.signals import stop_on_signals
+
+    stream = sys.stderr if log is None else log
+    arguments = scenario_arguments(config)
+    with tempfile.TemporaryDirectory(prefix="cobench-distributed-") as folder:
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        database = Path(folder) / f"{TASK}.taskdb"
+        result_path = Path(folder) / "result.json"
+
+        def node(name: str, args: list[str], restart: Restart = Restart.ON_FAILURE) -> NodeSpec:
+            return NodeSpec(name, kind_command(name, args, endpoint), restart, kind=name)
+
+        nodes = [node("taskmanager", ["--db", str(database), "--task", TASK])]
+        if config.policy is not Policy.RANDOM:
+            lead = social_force_params(config).lead
+            nodes.append(node("social-force", ["--sim-time", "--lead", repr(lead)]))
+        nodes.append(node("executive", arguments))
+        nodes.append(node("sim", [*arguments, "--result", str(result_path)], Restart.NEVER))
+        spec = LaunchSpec(tuple(nodes), endpoint=endpoint, source="cobench run --distributed")
+        supervisor = Supervisor(spec, out=stream, err=stream, finish_with="sim")
+        with stop_on_signals(also=supervisor.stop):
+            code = supervisor.run()
+        if code != 0 or not result_path.exists():
+            raise RuntimeError(
+                "the distributed episode did not run to its end (the sim node failed; its "
+                "log lines above start with [sim])"
+            )
+        result: dict[str, Any] = json.loads(result_path.read_text())
+    result["processes"] = supervisor.processes()
+    return result

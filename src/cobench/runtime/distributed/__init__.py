@@ -1,0 +1,35 @@
+"""Running an episode's parts as separate processes in lockstep with the simulator.
+
+The simulator node is the clock: it publishes ``/clock`` and steps the executive node over a
+lockstep call (:mod:`~cobench.runtime.distributed.lockstep`); the executive drives the
+simulator's arms through :class:`RemoteArm` and decides on the social force node's estimate
+for the very tick (:class:`ForceFeed`). ``cobench run --distributed`` puts the pieces together
+(``cobench.experiments.scenarios.distributed``).
+"""
+
+from cobench.runtime.distributed.arms import ArmState, RemoteArm
+from cobench.runtime.distributed.force import ForceFeed
+from cobench.runtime.distributed.lockstep import (
+    ExecutiveHost,
+    RemoteExecutive,
+    TickReply,
+    TickRequest,
+    arm_state,
+    status_service,
+    tick_service,
+)
+from cobench.runtime.distributed.tree import PatientTaskTree
+
+__all__ = [
+    "ArmState",
+    "ExecutiveHost",
+    "ForceFeed",
+    "PatientTaskTree",
+    "RemoteArm",
+    "RemoteExecutive",
+    "TickReply",
+    "TickRequest",
+    "arm_state",
+    "status_service",
+    "tick_service",
+]

@@ -1,0 +1,86 @@
+"""The lockstep protocol on an in-process bus: the simulator's half (SimRun), the executive's
+half (ExecutiveHost), the social force node with sim time and a task tree manager give the
+embedded episode to the bit. The same parts as separate processes: test_distributed_run.py."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from cobench.experiments.scenarios.config import Policy, ScenarioConfig
+from cobench.experiments.scenarios.distributed import SimRun, start_executive
+from cobench.experiments.scenarios.runner import TASK, run_scenario, social_force_params
+from cobench.runtime.bus import InProcessBus
+from cobench.runtime.codec import decode
+from cobench.runtime.distributed import TickReply, tick_service
+from cobench.runtime.nodes.social_force import SocialForceNode
+from cobench.runtime.tasktree.manager import TaskTreeManager
+from cobench.runtime.tasktree.store import TaskStore
+from cobench.tasks import load_task_definition
+
+
+@pytest.fixture
+def parts(tmp_path: Path) -> Iterator[Any]:
+    bus = InProcessBus()
+    store = TaskStore(tmp_path / "tree.taskdb")
+    manager = TaskTreeManager(load_task_definition(TASK), store, bus).start()
+    opened: list[Any] = []
+
+    def start(config: ScenarioConfig) -> SimRun:
+        if config.policy is not Policy.RANDOM:
+            opened.append(SocialForceNode(bus, "human", social_force_params(config), sim_time=True))
+        opened.append(start_executive(bus, config))
+        return SimRun(bus, config, startup=10.0)
+
+    yield bus, start
+    for part in reversed(opened):
+        part.close()
+    manager.stop()
+    store.close()
+    bus.close()
+
+
+def _same(config: ScenarioConfig, start: Any) -> None:
+    distributed = start(config).run().to_dict()
+    embedded = run_scenario(config).to_dict()
+    assert json.dumps(distributed) == json.dumps(embedded)
+
+
+def test_a_lockstep_peer_episode_is_the_embedded_one(parts: Any) -> None:
+    _, start = parts
+    _same(ScenarioConfig("fig5", seed=0), start)
+
+
+def test_a_lockstep_random_baseline_needs_no_social_force(parts: Any) -> None:
+    _, start = parts
+    _same(ScenarioConfig("fig5", seed=2, policy=Policy.RANDOM), start)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["fig4", "fig6"])
+def test_lockstep_student_and_instructor_episodes_are_the_embedded_ones(
+    parts: Any, scenario: str
+) -> None:
+    _, start = parts
+    _same(ScenarioConfig(scenario, seed=1), start)
+
+
+def test_an_executive_for_another_episode_is_refused_before_anything_moves(parts: Any) -> None:
+    bus, start = parts
+    start(ScenarioConfig("fig5", seed=0))  # the executive runs seed 0
+    other = SimRun(bus, ScenarioConfig("fig5", seed=1), startup=5.0)
+    with pytest.raises(RuntimeError, match="same scenario arguments"):
+        other.wait_for_nodes()
+
+
+def test_a_malformed_tick_is_answered_with_an_error_and_changes_nothing(parts: Any) -> None:
+    bus, start = parts
+    start(ScenarioConfig("fig5", seed=0, policy=Policy.RANDOM))
+    reply = decode(bus.call(tick_service("robot"), b'{"seq": "one"}', 5.0), TickReply)
+    assert not reply.ok
+    assert "invalid tick request" in reply.error
+    assert reply.events == []
