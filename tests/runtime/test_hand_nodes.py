@@ -118,7 +118,8 @@ def test_social_force_message_carries_the_ellipse_dict() -> None:
     assert out is not None
     assert out.ellipse is not None
     data = msgspec.json.decode(encode(out))
-    assert set(data) == {"agent", "t", "ellipse"}
+    assert set(data) == {"agent", "t", "ellipse", "newest"}
+    assert data["newest"] == out.t  # the newest sample the estimate took: this one
     assert data["ellipse"] == ellipse.to_dict()
     assert Ellipse.from_dict(data["ellipse"]) == ellipse
     assert decode_social_force(encode(out)) == out

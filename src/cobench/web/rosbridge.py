@@ -17,6 +17,11 @@ client's bounded queue, in O(1), without parsing it. Visual topics drop their ol
 when a client falls behind; reliable ones (task tree state and events, scenario events) are
 never dropped: that client is disconnected instead (close code 1008). Service calls and client
 publishes go to the bus from worker threads, never from the server's event loop.
+
+**Agents.** Given ``keys`` (agent id to agent key, ``cobench agent-key``), the gateway signs
+every ``/task_tree/adjust`` call for those agents, for a manager that authenticates agents,
+and refuses calls for any other agent without forwarding them: its web users may act as those
+agents only.
 """
 
 from __future__ import annotations
@@ -26,14 +31,21 @@ import itertools
 import logging
 import threading
 import time
+import uuid
 from collections import deque
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
+import msgspec
+
+from cobench.runtime.auth import check_key
 from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus, Subscription
 from cobench.runtime.codec import MAX_MESSAGE_BYTES, MessageError, decode, encode
 from cobench.runtime.names import check_name
+from cobench.runtime.tasktree.client import sign_request
+from cobench.runtime.tasktree.manager import ADJUST
+from cobench.runtime.tasktree.messages import AdjustRequest
 from cobench.web.rosbridge_messages import (
     CLIENT_TOPICS,
     DEFAULT_TOPICS,
@@ -125,6 +137,9 @@ class RosbridgeGateway:
         max_pending_publishes: per client, publishes not yet on the bus; more are dropped.
         max_subscriptions: per client, topics subscribed at once.
         max_message_bytes: the largest message a client may send.
+        keys: agent id to agent key: the agents clients may act as on ``/task_tree/adjust``,
+            whose calls are signed; None: calls are forwarded as they are.
+        clock: wall-clock seconds, stamped on signed calls.
     """
 
     def __init__(
@@ -142,8 +157,14 @@ class RosbridgeGateway:
         max_pending_publishes: int = 64,
         max_subscriptions: int = 64,
         max_message_bytes: int = MAX_MESSAGE_BYTES,
+        keys: Mapping[str, str] | None = None,
+        clock: Callable[[], float] = time.time,
     ) -> None:
         self.bus = bus
+        self._keys = (
+            None if keys is None else {agent: check_key(key, agent) for agent, key in keys.items()}
+        )
+        self.clock = clock
         self.topics = tuple(topics)
         self.client_topics = tuple(client_topics)
         self.services = tuple(check_name(service) for service in services)
@@ -531,6 +552,8 @@ class RosbridgeGateway:
                     f"call_service {service}: 'args' must be a JSON object (the request), "
                     f"got {type(args).__name__}"
                 )
+            if self._keys is not None and service == ADJUST:
+                args = self._signed(args, self._keys)
             if not session.call_slots.acquire(blocking=False):
                 raise _Refused(
                     f"call_service {service}: {self.max_pending_calls} calls of this client are "
@@ -544,6 +567,27 @@ class RosbridgeGateway:
         except _Refused as refusal:  # rosbridge answers the call too, so no client waits for it
             session.send(_service_response(service, str(refusal), False, rid))
             raise
+
+    def _signed(self, args: dict[str, Any], keys: dict[str, str]) -> dict[str, Any]:
+        """An adjust request signed for its agent; refused if clients may not act as it."""
+        agent = args.get("agent")
+        key = keys.get(agent) if isinstance(agent, str) else None
+        if key is None:
+            allowed = ", ".join(repr(a) for a in sorted(keys)) or "none"
+            raise _Refused(
+                f"call_service {ADJUST}: clients of this gateway may not act as agent "
+                f"{agent!r}; the agents they may act as are {allowed}"
+            )
+        try:
+            request = msgspec.convert({**args, "issued": None, "mac": None}, AdjustRequest)
+        except msgspec.ValidationError:
+            return args  # malformed: the manager refuses it, saying what is wrong
+        if request.request_id is None:
+            request = msgspec.structs.replace(request, request_id=uuid.uuid4().hex)
+        signed: dict[str, Any] = msgspec.to_builtins(
+            sign_request(request, key, issued=self.clock())
+        )
+        return signed
 
     def _call(self, session: ClientSession, service: str, request: bytes, rid: RequestId) -> None:
         """One service call, in a worker thread; its answer goes to the client's outbox."""

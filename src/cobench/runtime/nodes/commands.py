@@ -96,6 +96,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     manager.add_argument("--task", default="construction", help="shipped task name or a path")
     manager.add_argument("--db", type=Path, help="SQLite file (default: per-user data dir)")
     _bus_arguments(manager, f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})")
+    from cobench.runtime.tasktree.commands import add_authenticate_argument
+
+    add_authenticate_argument(manager)
     manager.set_defaults(handler=run_taskmanager)
 
     force = kinds.add_parser(
@@ -322,6 +325,7 @@ def run_taskmanager(args: argparse.Namespace) -> int:
             listen=list(listen),
             connect=list(connect),
             token=args.token,
+            authenticate=args.authenticate,
         )
     )
 
@@ -331,7 +335,6 @@ def run_social_force(args: argparse.Namespace) -> int:
 
     def start(bus: Bus, stop: threading.Event) -> _Node:
         from cobench.runtime.nodes.social_force import SocialForceNode
-
         from cobench.socialforce import SocialForceParams
 
         params = SocialForceParams(lead=args.lead)

@@ -1,4 +1,4 @@
-"""The ``cobench taskmanager`` and ``cobench tasks ...`` commands."""
+"""The ``cobench taskmanager``, ``cobench tasks ...`` and ``cobench agent-key`` commands."""
 
 from __future__ import annotations
 
@@ -13,8 +13,18 @@ from cobench.runtime.signals import stop_on_signals
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
+def add_authenticate_argument(parser: argparse.ArgumentParser) -> None:
+    """``--authenticate``, of ``cobench taskmanager`` and ``cobench node taskmanager``."""
+    parser.add_argument(
+        "--authenticate",
+        action="store_true",
+        help="serve only requests signed with their agent's key (derived from --token: "
+        "cobench agent-key AGENT); needs --token",
+    )
+
+
 def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``taskmanager`` and ``tasks`` on the ``cobench`` parser."""
+    """Register ``taskmanager``, ``tasks`` and ``agent-key`` on the ``cobench`` parser."""
     manager = commands.add_parser(
         "taskmanager",
         help="run the task tree manager as its own process",
@@ -36,6 +46,7 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
         "which keeps it out of the process list)",
     )
+    add_authenticate_argument(manager)
     manager.set_defaults(handler=run_manager)
 
     tasks = commands.add_parser(
@@ -52,13 +63,35 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
         default=os.environ.get("COBENCH_TOKEN"),
         help="the manager's token, if it has one (default: $COBENCH_TOKEN)",
     )
+    tasks.add_argument(
+        "--agent-key",
+        default=os.environ.get("COBENCH_AGENT_KEY"),
+        help="sign the request with this agent key, for a manager run with --authenticate "
+        "(cobench agent-key AGENT prints it; default: $COBENCH_AGENT_KEY)",
+    )
     tasks.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
     tasks.add_argument("--json", action="store_true", help="print JSON")
     tasks.set_defaults(handler=run_tasks)
 
+    key = commands.add_parser(
+        "agent-key",
+        help="print the key an agent signs task tree requests with",
+        description="Derives AGENT's key from the deployment's token, for a task manager run "
+        "with --authenticate. Give each agent's process only its own key (cobench tasks "
+        "--agent-key, $COBENCH_AGENT_KEY).",
+    )
+    key.add_argument("agent", help="the agent id (robot, human, ...)")
+    key.add_argument(
+        "--token",
+        default=os.environ.get("COBENCH_TOKEN"),
+        help="the deployment's token, as the manager has it (default: $COBENCH_TOKEN)",
+    )
+    key.set_defaults(handler=run_agent_key)
+
 
 def run_manager(args: argparse.Namespace) -> int:
     """Run the manager until SIGINT or SIGTERM."""
+    from cobench.runtime.auth import AgentAuthenticator
     from cobench.runtime.endpoints import EndpointError
     from cobench.runtime.paths import default_task_db
     from cobench.runtime.tasktree.manager import TaskTreeManager
@@ -67,6 +100,14 @@ def run_manager(args: argparse.Namespace) -> int:
     from cobench.tasks import TaskDefinitionError, load_task_definition
 
     listen = tuple(args.listen or [DEFAULT_ENDPOINT])
+    authenticate = bool(getattr(args, "authenticate", False))
+    if authenticate and not args.token:
+        print(
+            "cobench taskmanager: --authenticate needs the deployment's token, from which the "
+            "agent keys are derived: give --token SECRET (or set $COBENCH_TOKEN)",
+            file=sys.stderr,
+        )
+        return 2
     try:
         options = ZenohOptions(listen=listen, connect=tuple(args.connect), token=args.token)
         definition = load_task_definition(args.task)
@@ -80,8 +121,9 @@ def run_manager(args: argparse.Namespace) -> int:
     except (ConnectionError, OSError) as error:
         print(f"cobench taskmanager: {error}", file=sys.stderr)
         return 2
+    authenticator = AgentAuthenticator(args.token) if authenticate else None
     try:
-        manager = TaskTreeManager(definition, store, manager_bus)
+        manager = TaskTreeManager(definition, store, manager_bus, authenticator=authenticator)
     except StoreError as error:
         print(f"cobench taskmanager: {error}", file=sys.stderr)
         manager_bus.close()
@@ -89,7 +131,8 @@ def run_manager(args: argparse.Namespace) -> int:
     with stop_on_signals() as stop, manager:
         print(
             f"task tree manager: task {definition.name!r} at version {manager.version}, "
-            f"listening on {', '.join(listen)}, db {db}",
+            f"listening on {', '.join(listen)}, db {db}"
+            + (", authenticating agents" if authenticate else ""),
             flush=True,
         )
         stop.wait()
@@ -109,9 +152,14 @@ def run_tasks(args: argparse.Namespace) -> int:
     if args.op != "show" and (not args.node or not args.agent):
         print(f"cobench tasks {args.op}: give a NODE and --agent AGENT", file=sys.stderr)
         return 2
+    keys = None
+    if args.op != "show" and args.agent_key:
+        keys = {args.agent: args.agent_key}
     try:
-        client = TaskTreeClient.connect(args.connect, token=args.token, timeout=args.timeout)
-    except (ConnectionError, EndpointError) as error:
+        client = TaskTreeClient.connect(
+            args.connect, token=args.token, timeout=args.timeout, keys=keys
+        )
+    except (ConnectionError, EndpointError, ValueError) as error:  # ValueError: a bad key
         print(f"cobench tasks: {error}", file=sys.stderr)
         return 2
     with client:
@@ -131,4 +179,26 @@ def run_tasks(args: argparse.Namespace) -> int:
         print(json.dumps({"ok": True, "version": version}))
     else:
         print(f"ok: {args.op} {args.node} by {args.agent}, version {version}")
+    return 0
+
+
+def run_agent_key(args: argparse.Namespace) -> int:
+    """Print AGENT's key; exit 2 without a usable token."""
+    from cobench.runtime.auth import agent_key
+    from cobench.runtime.endpoints import EndpointError, check_token
+
+    if not args.token:
+        print(
+            "cobench agent-key: give the deployment's token: --token SECRET (or set "
+            "$COBENCH_TOKEN), the one the task manager runs with",
+            file=sys.stderr,
+        )
+        return 2
+    try:
+        check_token(args.token)
+        key = agent_key(args.token, args.agent)
+    except (EndpointError, ValueError) as error:
+        print(f"cobench agent-key: {error}", file=sys.stderr)
+        return 2
+    print(key)
     return 0

@@ -6,6 +6,10 @@ transaction per batch (group commit) and only then answered, so nothing acknowle
 lost. After each batch the manager publishes every change on ``/task_tree/events`` (with its
 version) and the new snapshot on ``/task_tree/state``. ``/task_tree/get`` returns the last
 persisted snapshot.
+
+With an ``AgentAuthenticator``, every adjust request must be signed with its agent's key
+(``cobench.runtime.auth``); one that is not is answered ``code="unauthenticated"`` before it
+reaches the tree, and is neither applied nor persisted.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import threading
 from dataclasses import dataclass
 from typing import Any
 
+from cobench.runtime.auth import AgentAuthenticator, AuthenticationError
 from cobench.runtime.bus import Bus, Reply, Subscription
 from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.tasktree.messages import (
@@ -53,15 +58,23 @@ class TaskTreeManager:
         store: its database; an existing one restores the tree as last acknowledged.
         bus: where to serve and publish.
         max_batch: most requests applied and committed together.
+        authenticator: when given, only requests signed with their agent's key are served.
     """
 
     def __init__(
-        self, definition: TaskDefinition, store: TaskStore, bus: Bus, *, max_batch: int = 256
+        self,
+        definition: TaskDefinition,
+        store: TaskStore,
+        bus: Bus,
+        *,
+        max_batch: int = 256,
+        authenticator: AgentAuthenticator | None = None,
     ) -> None:
         self.definition = definition
         self.store = store
         self.bus = bus
         self.max_batch = max_batch
+        self.authenticator = authenticator
         self._tree = store.open_tree(definition)
         self._snapshot_lock = threading.Lock()
         self._snapshot = self._tree.snapshot()
@@ -163,8 +176,15 @@ class TaskTreeManager:
         answers: list[AdjustReply] = []
         accepted: list[tuple[Change, str | None]] = []
         seen: dict[str, tuple[int, str, str, str]] = {}
+        refused: list[str] = []  # authentic requests the tree refused in this batch
         for item in batch:
             request = item.request
+            if self.authenticator is not None:
+                try:
+                    self.authenticator.check(request)
+                except AuthenticationError as error:
+                    answers.append(self._unauthenticated(request, str(error)))
+                    continue
             earlier = self._earlier(request.request_id, seen)
             if earlier is not None:
                 answers.append(self._retry_answer(request, earlier))
@@ -181,6 +201,9 @@ class TaskTreeManager:
                         reason=error.reason,
                     )
                 )
+                if self.authenticator is not None and request.request_id is not None:
+                    self.authenticator.refused(request, error.code)
+                    refused.append(request.request_id)
                 continue
             accepted.append((change, request.request_id))
             if request.request_id is not None:
@@ -202,6 +225,8 @@ class TaskTreeManager:
             )
             answers = [failed] * len(batch)
             accepted = []
+            if self.authenticator is not None:  # answered "retry", so they may come again
+                self.authenticator.forget(refused)
         if accepted:
             snapshot = self._tree.snapshot()
             with self._snapshot_lock:
@@ -215,6 +240,15 @@ class TaskTreeManager:
             self.bus.publish(EVENTS, encode(change.to_dict()))
         if accepted:
             self.bus.publish(STATE, encode(snapshot))
+
+    def _unauthenticated(self, request: AdjustRequest, reason: str) -> AdjustReply:
+        return AdjustReply(
+            ok=False,
+            error=f"{request.op} {request.node!r} by agent {request.agent!r} refused: {reason}",
+            version=self._tree.version,
+            code="unauthenticated",
+            reason=reason,
+        )
 
     def _earlier(
         self, request_id: str | None, seen: dict[str, tuple[int, str, str, str]]

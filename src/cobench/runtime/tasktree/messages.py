@@ -1,9 +1,11 @@
 """Messages of the task tree services and topics (the shape of the authors' AdjustTaskTree).
 
 ``/task_tree/adjust``: request ``{"op", "node", "agent"}`` (plus an optional ``request_id``
-that makes a retried request idempotent), reply ``{"ok", "error", "version"}`` (plus ``code``,
-the kind of refusal, and ``reason``). ``/task_tree/get``: request ``{}``, reply with the
-snapshot. ``/task_tree/state`` carries snapshots and ``/task_tree/events`` each change.
+that makes a retried request idempotent, and ``issued`` and ``mac``, the agent's signature,
+which a manager that authenticates agents requires: see ``cobench.runtime.auth``), reply
+``{"ok", "error", "version"}`` (plus ``code``, the kind of refusal, and ``reason``).
+``/task_tree/get``: request ``{}``, reply with the snapshot. ``/task_tree/state`` carries
+snapshots and ``/task_tree/events`` each change.
 """
 
 from __future__ import annotations
@@ -17,17 +19,24 @@ MAX_REQUEST_BYTES = 16 * 1024
 
 AgentId = Annotated[str, msgspec.Meta(min_length=1, max_length=128, pattern=r"^[^\x00-\x1f\x7f]+$")]
 RequestId = Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
+Mac = Annotated[str, msgspec.Meta(min_length=1, max_length=128, pattern=r"^[0-9a-f]+$")]
 
 OPS = ("claim", "release", "start", "complete", "fail")
 
 
-class AdjustRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    """Ask the manager to change the tree on behalf of ``agent``."""
+class AdjustRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True, omit_defaults=True):
+    """Ask the manager to change the tree on behalf of ``agent``.
+
+    Unset optional fields are left out of the encoding, so an unsigned request is what
+    managers without authentication have always taken.
+    """
 
     op: Literal["claim", "release", "start", "complete", "fail"]
     node: str  # any string: an unknown one is refused by the tree as unknown_node
     agent: AgentId
     request_id: RequestId | None = None
+    issued: float | None = None  # wall-clock seconds when signed
+    mac: Mac | None = None  # HMAC-SHA256 (hex) with the agent's key: cobench.runtime.auth.sign
 
 
 class AdjustReply(msgspec.Struct, frozen=True, omit_defaults=False):
