@@ -1,10 +1,13 @@
 """Per-agent authentication of task tree requests: each agent signs with its own key.
 
-The transport token (``--token``) only says that a peer belongs to the deployment. On top of
-it, every agent gets a key of its own, derived from the token (``agent_key``), and signs each
-request with it: an HMAC-SHA256 over the request's fields and the wall-clock second it was
-``issued``. ``AgentAuthenticator`` checks the signature, that ``issued`` is within ``window``
-seconds of its clock, and that the request is not a replay of one already refused.
+The transport token (``--token``) only says that a peer belongs to the deployment, and every
+node on the bus holds it. The agents' keys come from another secret, the *agents' secret*
+(``--auth-secret``), which only the task manager and the operator hold: ``agent_key`` derives
+an agent's key from it, the operator gives each agent's process only its own key, and the
+agent signs each request with it: an HMAC-SHA256 over the request's fields and the wall-clock
+second it was ``issued``. ``AgentAuthenticator`` checks the signature, that ``issued`` is
+within ``window`` seconds of its clock, and that the request is not a replay of one already
+refused.
 
 A replay of an accepted request is harmless: the manager answers a ``request_id`` it has
 accepted with the original answer and changes nothing. A replay of a *refused* request is not
@@ -13,10 +16,10 @@ lasts, the ids of the signed requests the tree refused, and refuses them again a
 The memory is bounded: when full, the oldest are forgotten and every request issued no
 later than them is refused as too old.
 
-Anyone holding the token can derive every agent's key, and a process joining the Zenoh bus
-needs the token: against such a process the keys stop mistakes, not malice. Clients that reach
-the manager only through a signer holding their keys (the rosbridge gateway's web users) are
-held to the agents it signs for.
+What holds: a process given only its agent's key (and the transport token) cannot act as
+any other agent, and clients that reach the manager only through a signer holding some keys
+(the rosbridge gateway's web users) are held to the agents it signs for. What does not: the
+manager's host and the operator hold the agents' secret, and can act as anyone.
 """
 
 from __future__ import annotations
@@ -28,11 +31,14 @@ import json
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Protocol
 
+from cobench.runtime.endpoints import EndpointError, check_token
+
 KEY_CONTEXT = "cobench-agent:"
-"""What an agent's id is prefixed with before it is MACed with the token into its key."""
+"""What an agent's id is prefixed with before it is MACed with the agents' secret into its
+key."""
 
 SIGNATURE_CONTEXT = "cobench-adjust-v1"
 """The first element of the encoding a request's MAC covers (a new scheme gets a new one)."""
@@ -79,14 +85,39 @@ class AuthenticationError(ValueError):
         self.kind = kind
 
 
-def agent_key(token: str, agent: str) -> str:
-    """The key of ``agent`` in the deployment whose shared secret is ``token`` (hex)."""
-    if not token:
-        raise ValueError("an agent key is derived from the deployment's token: give a token")
+def agent_key(secret: str, agent: str) -> str:
+    """The key of ``agent`` in the deployment whose agents' secret is ``secret`` (hex)."""
+    if not secret:
+        raise ValueError(
+            "an agent key is derived from the agents' secret (--auth-secret): give the secret"
+        )
     if not agent:
         raise ValueError("an agent key needs an agent id, got an empty one")
     message = (KEY_CONTEXT + agent).encode("utf-8")
-    return hmac.new(token.encode("utf-8"), message, hashlib.sha256).hexdigest()
+    return hmac.new(secret.encode("utf-8"), message, hashlib.sha256).hexdigest()
+
+
+def check_secret(secret: str, token: str | None = None) -> str:
+    """``secret`` if usable as the agents' secret, else ValueError saying why.
+
+    The same rules as a transport token (8 to 256 printable ASCII characters, no spaces), and
+    not the transport ``token`` itself: every node on the bus holds that one, so keys derived
+    from it would let any of them act as any agent.
+    """
+    try:
+        check_token(secret)
+    except EndpointError:
+        raise ValueError(
+            "the agents' secret (--auth-secret, $COBENCH_AUTH_SECRET) must be 8 to 256 "
+            "printable ASCII characters without spaces"
+        ) from None
+    if secret == token:
+        raise ValueError(
+            "the agents' secret (--auth-secret, $COBENCH_AUTH_SECRET) must differ from the "
+            "transport token (--token, $COBENCH_TOKEN): every node on the bus holds the token, "
+            "so any of them could derive every agent's key; choose another secret"
+        )
+    return secret
 
 
 def check_key(key: str, agent: str = "") -> str:
@@ -99,6 +130,28 @@ def check_key(key: str, agent: str = "") -> str:
             + ("" if len(key) != KEY_HEX_DIGITS else " that are not all hex digits")
         )
     return key
+
+
+def parse_agent_keys(entries: Iterable[str], source: str = "--agent-key") -> dict[str, str]:
+    """Agent id to key from ``AGENT=KEY`` entries (the gateway's ``--agent-key``), each key
+    checked; ValueError naming the first malformed entry by ``source``, position and agent
+    (never by its key, which is a secret)."""
+    keys: dict[str, str] = {}
+    for number, entry in enumerate(entries, start=1):
+        agent, equals, key = (part.strip() for part in entry.partition("="))
+        where = f"{source} entry {number}" + (f" (agent {agent!r})" if equals and agent else "")
+        if not equals or not agent:
+            raise ValueError(
+                f"{where} is not AGENT=KEY: expected an agent id, '=' and its key, e.g. "
+                "human=KEY with the KEY `cobench agent-key human` prints"
+            )
+        if agent in keys:
+            raise ValueError(f"{where}: agent {agent!r} is given a key twice")
+        try:
+            keys[agent] = check_key(key, agent)
+        except ValueError as error:
+            raise ValueError(f"{where}: {error}") from None
+    return keys
 
 
 def signed_bytes(request: Signable) -> bytes:
@@ -127,7 +180,8 @@ class AgentAuthenticator:
     """Checks that each request was signed by its agent, recently, and not refused before.
 
     Args:
-        token: the deployment's shared secret, from which every agent's key is derived.
+        secret: the agents' secret, from which every agent's key is derived (not the
+            transport token, which every node holds).
         window: seconds ``issued`` may differ from ``clock()``, either way.
         clock: wall-clock seconds (``time.time``).
         max_refused: most refused request ids remembered at once.
@@ -138,19 +192,19 @@ class AgentAuthenticator:
 
     def __init__(
         self,
-        token: str,
+        secret: str,
         *,
         window: float = DEFAULT_WINDOW,
         clock: Callable[[], float] = time.time,
         max_refused: int = DEFAULT_MAX_REFUSED,
     ) -> None:
-        if not token:
-            raise ValueError("agent authentication needs the deployment's token, got none")
+        if not secret:
+            raise ValueError("agent authentication needs the agents' secret, got none")
         if not (math.isfinite(window) and window > 0) or max_refused < 1:
             raise ValueError(
                 f"window must be > 0 s and max_refused at least 1, got {window} and {max_refused}"
             )
-        self._token = token
+        self._secret = secret
         self.window = window
         self.clock = clock
         self.max_refused = max_refused
@@ -162,7 +216,7 @@ class AgentAuthenticator:
 
     def key(self, agent: str) -> str:
         """The key ``agent`` signs with (what ``cobench agent-key`` prints)."""
-        return agent_key(self._token, agent)
+        return agent_key(self._secret, agent)
 
     def check(self, request: Signable) -> None:
         """Return if ``request`` is authentic; ``AuthenticationError`` saying why if not."""

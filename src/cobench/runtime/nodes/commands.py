@@ -159,6 +159,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=[],
         help="a web origin whose pages may connect (repeatable; e.g. http://127.0.0.1:8080)",
     )
+    gateway.add_argument(
+        "--agent-key",
+        action="append",
+        default=[],
+        dest="agent_keys",
+        metavar="AGENT=KEY",
+        help="sign the web users' /task_tree/adjust calls as AGENT with KEY (cobench agent-key "
+        "AGENT), for a manager run with --authenticate, and refuse every agent not given "
+        "(repeatable; default: $COBENCH_GATEWAY_KEYS as AGENT=KEY,AGENT=KEY, which keeps the "
+        "keys out of the process list)",
+    )
     _bus_arguments(gateway)
     gateway.set_defaults(handler=run_gateway)
 
@@ -194,7 +205,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     _bus_arguments(planner)
     planner.set_defaults(handler=run_planner)
 
-    from cobench.experiments.scenarios.distributed import add_node_kinds
+    from cobench.experiments.scenarios.node_kinds import add_node_kinds
 
     add_node_kinds(kinds, _bus_arguments)  # sim and executive: a scenario's two halves
 
@@ -326,6 +337,7 @@ def run_taskmanager(args: argparse.Namespace) -> int:
             connect=list(connect),
             token=args.token,
             authenticate=args.authenticate,
+            auth_secret=args.auth_secret,
         )
     )
 
@@ -391,9 +403,22 @@ def run_planner(args: argparse.Namespace) -> int:
 
 def run_gateway(args: argparse.Namespace) -> int:
     """The rosbridge gateway until SIGINT or SIGTERM."""
+    from cobench.runtime.auth import parse_agent_keys
     from cobench.runtime.endpoints import require_token_beyond_loopback
 
     host = f"[{args.host}]" if ":" in args.host else args.host
+    from_env = os.environ.get("COBENCH_GATEWAY_KEYS")
+    try:
+        if args.agent_keys:
+            keys: dict[str, str] | None = parse_agent_keys(args.agent_keys, "--agent-key")
+        elif from_env:
+            keys = parse_agent_keys(from_env.split(","), "$COBENCH_GATEWAY_KEYS")
+        else:
+            keys = None
+    except ValueError as error:
+        print(f"cobench node gateway: {error}", file=sys.stderr)
+        return 2
+    agents = "" if keys is None else ", signing as " + ", ".join(repr(a) for a in sorted(keys))
 
     def check() -> None:
         require_token_beyond_loopback([f"tcp/{host}:{args.port}"], args.token)
@@ -404,7 +429,7 @@ def run_gateway(args: argparse.Namespace) -> int:
         # The gateway lives with the web apps; only this command reaches up to it.
         from cobench.web.rosbridge import RosbridgeGateway, RosbridgeServer
 
-        gateway = RosbridgeGateway(bus)
+        gateway = RosbridgeGateway(bus, keys=keys)
         try:
             server = RosbridgeServer(
                 gateway,
@@ -423,7 +448,7 @@ def run_gateway(args: argparse.Namespace) -> int:
 
         return _Node(close)
 
-    return _serve(args, start, f"rosbridge on ws://{host}:{args.port}/", check)
+    return _serve(args, start, f"rosbridge on ws://{host}:{args.port}/{agents}", check)
 
 
 DEFAULT_SIM_SCRIPT: dict[str, Any] = {

@@ -14,12 +14,21 @@ DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
 def add_authenticate_argument(parser: argparse.ArgumentParser) -> None:
-    """``--authenticate``, of ``cobench taskmanager`` and ``cobench node taskmanager``."""
+    """``--authenticate`` and ``--auth-secret``, of ``cobench taskmanager`` and ``cobench node
+    taskmanager``."""
     parser.add_argument(
         "--authenticate",
         action="store_true",
-        help="serve only requests signed with their agent's key (derived from --token: "
-        "cobench agent-key AGENT); needs --token",
+        help="serve only requests signed with their agent's key (derived from --auth-secret: "
+        "cobench agent-key AGENT); needs --auth-secret",
+    )
+    parser.add_argument(
+        "--auth-secret",
+        default=os.environ.get("COBENCH_AUTH_SECRET"),
+        metavar="SECRET",
+        help="the agents' secret, from which their keys are derived; only the manager and the "
+        "operator hold it, and it must differ from --token (default: $COBENCH_AUTH_SECRET, "
+        "which keeps it out of the process list)",
     )
 
 
@@ -76,22 +85,24 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     key = commands.add_parser(
         "agent-key",
         help="print the key an agent signs task tree requests with",
-        description="Derives AGENT's key from the deployment's token, for a task manager run "
+        description="Derives AGENT's key from the agents' secret, for a task manager run "
         "with --authenticate. Give each agent's process only its own key (cobench tasks "
-        "--agent-key, $COBENCH_AGENT_KEY).",
+        "--agent-key, $COBENCH_AGENT_KEY; the gateway: cobench node gateway --agent-key), "
+        "and the secret to no one but the manager.",
     )
     key.add_argument("agent", help="the agent id (robot, human, ...)")
     key.add_argument(
-        "--token",
-        default=os.environ.get("COBENCH_TOKEN"),
-        help="the deployment's token, as the manager has it (default: $COBENCH_TOKEN)",
+        "--auth-secret",
+        default=os.environ.get("COBENCH_AUTH_SECRET"),
+        metavar="SECRET",
+        help="the agents' secret, as the manager has it (default: $COBENCH_AUTH_SECRET)",
     )
     key.set_defaults(handler=run_agent_key)
 
 
 def run_manager(args: argparse.Namespace) -> int:
     """Run the manager until SIGINT or SIGTERM."""
-    from cobench.runtime.auth import AgentAuthenticator
+    from cobench.runtime.auth import AgentAuthenticator, check_secret
     from cobench.runtime.endpoints import EndpointError
     from cobench.runtime.paths import default_task_db
     from cobench.runtime.tasktree.manager import TaskTreeManager
@@ -100,14 +111,22 @@ def run_manager(args: argparse.Namespace) -> int:
     from cobench.tasks import TaskDefinitionError, load_task_definition
 
     listen = tuple(args.listen or [DEFAULT_ENDPOINT])
-    authenticate = bool(getattr(args, "authenticate", False))
-    if authenticate and not args.token:
-        print(
-            "cobench taskmanager: --authenticate needs the deployment's token, from which the "
-            "agent keys are derived: give --token SECRET (or set $COBENCH_TOKEN)",
-            file=sys.stderr,
-        )
-        return 2
+    authenticator = None
+    if getattr(args, "authenticate", False):
+        secret = getattr(args, "auth_secret", None)
+        if not secret:
+            print(
+                "cobench taskmanager: --authenticate needs the agents' secret, from which their "
+                "keys are derived: give --auth-secret SECRET (or set $COBENCH_AUTH_SECRET), "
+                "one that only this manager and the operator hold",
+                file=sys.stderr,
+            )
+            return 2
+        try:
+            authenticator = AgentAuthenticator(check_secret(secret, args.token))
+        except ValueError as error:
+            print(f"cobench taskmanager: {error}", file=sys.stderr)
+            return 2
     try:
         options = ZenohOptions(listen=listen, connect=tuple(args.connect), token=args.token)
         definition = load_task_definition(args.task)
@@ -121,7 +140,6 @@ def run_manager(args: argparse.Namespace) -> int:
     except (ConnectionError, OSError) as error:
         print(f"cobench taskmanager: {error}", file=sys.stderr)
         return 2
-    authenticator = AgentAuthenticator(args.token) if authenticate else None
     try:
         manager = TaskTreeManager(definition, store, manager_bus, authenticator=authenticator)
     except StoreError as error:
@@ -132,7 +150,7 @@ def run_manager(args: argparse.Namespace) -> int:
         print(
             f"task tree manager: task {definition.name!r} at version {manager.version}, "
             f"listening on {', '.join(listen)}, db {db}"
-            + (", authenticating agents" if authenticate else ""),
+            + (", authenticating agents" if authenticator is not None else ""),
             flush=True,
         )
         stop.wait()
@@ -183,21 +201,21 @@ def run_tasks(args: argparse.Namespace) -> int:
 
 
 def run_agent_key(args: argparse.Namespace) -> int:
-    """Print AGENT's key; exit 2 without a usable token."""
-    from cobench.runtime.auth import agent_key
-    from cobench.runtime.endpoints import EndpointError, check_token
+    """Print AGENT's key; exit 2 without a usable agents' secret."""
+    from cobench.runtime.auth import agent_key, check_secret
 
-    if not args.token:
+    if not args.auth_secret:
         print(
-            "cobench agent-key: give the deployment's token: --token SECRET (or set "
-            "$COBENCH_TOKEN), the one the task manager runs with",
+            "cobench agent-key: give the agents' secret: --auth-secret SECRET (or set "
+            "$COBENCH_AUTH_SECRET), the one the task manager runs with",
             file=sys.stderr,
         )
         return 2
     try:
-        check_token(args.token)
-        key = agent_key(args.token, args.agent)
-    except (EndpointError, ValueError) as error:
+        # $COBENCH_TOKEN, where set, is the transport token: a manager refuses it as the secret.
+        check_secret(args.auth_secret, os.environ.get("COBENCH_TOKEN"))
+        key = agent_key(args.auth_secret, args.agent)
+    except ValueError as error:
         print(f"cobench agent-key: {error}", file=sys.stderr)
         return 2
     print(key)
