@@ -734,3 +734,17 @@ def test_an_absurd_number_is_refused_with_a_status_and_the_connection_stays(raw:
     raw.send({"op": "subscribe", "topic": "/hand/position", "id": "ok"})
     raw.send({"op": "bogus", "id": "still-open"})
     assert raw.recv_op("status")["id"] == "still-open"
+
+
+def test_the_planner_status_reaches_a_rosbridge_client(
+    bus: InProcessBus, gateway: RosbridgeGateway, ros: roslibpy.Ros
+) -> None:
+    topic = "/planner/status"
+    inbox = Inbox()
+    roslibpy.Topic(ros, topic, "std_msgs/String").subscribe(inbox)
+    wait_for(subscribed(gateway, topic), "the subscription")
+    bus.publish(
+        topic, json.dumps({"agent": "robot", "stale": True, "t": 3.2, "age": 0.16}).encode()
+    )
+    (status,) = data_of(inbox.wait(lambda m: len(m) >= 1, "the stale status"))
+    assert status == {"agent": "robot", "stale": True, "t": 3.2, "age": 0.16}

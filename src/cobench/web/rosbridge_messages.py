@@ -211,6 +211,7 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/hand/position", POINT_STAMPED),
     TopicSpec("/social_force", STRING, family=True),
     TopicSpec("/planner/decision", STRING),
+    TopicSpec("/planner/status", STRING, reliable=True),
     TopicSpec("/workbench/state", STRING),
     TopicSpec("/scenario/events", STRING, reliable=True),
     TopicSpec("/kinect/points", STRING),
