@@ -258,6 +258,37 @@ def test_social_force_node_restarts_when_the_clock_does(bus: InProcessBus) -> No
     assert out.ellipse is None
 
 
+def test_a_sample_taken_after_its_tick_is_in_that_tick_s_estimate(bus: InProcessBus) -> None:
+    """In sim time, /clock and the hand are separate topics: the tick a sample was sent in may
+    reach the node first. The estimate at that tick must still include the sample."""
+    from cobench.runtime.clock import CLOCK_TOPIC, clock_message
+
+    received = collect(bus, "/social_force/human")
+    node = SocialForceNode(bus, sim_time=True)
+    for k in range(4):
+        bus.publish(CLOCK_TOPIC, clock_message(k * 0.01))
+        bus.publish(HAND_TOPIC, encode(hand(k * 0.01, 0.01 * k)))
+    bus.publish(CLOCK_TOPIC, clock_message(0.05))  # the tick of the next sample, taken first
+    bus.publish(HAND_TOPIC, encode(hand(0.04, 0.04)))
+    keys = [(m.t, m.newest) for m in map(decode_social_force, received)]
+    assert (0.05, 0.03) in keys  # the tick as first taken ...
+    assert keys[-1] == (0.05, 0.04)  # ... and again once its sample came
+    last = decode_social_force(received[-1])
+    assert last.ellipse is not None
+    assert last.ellipse.latest == pytest.approx([0.04, 0.0])
+    node.close()
+
+
+def test_a_repeat_of_the_newest_instant_is_dropped(bus: InProcessBus) -> None:
+    """A restarted simulator may send its last tick's sample again: same stamp, dropped, the
+    window unchanged."""
+    node = SocialForceNode(bus)
+    for k in range(4):
+        node.on_hand(hand(k * FRAME, 0.01 * k))
+    assert node.on_hand(hand(3 * FRAME, 0.03)) is None
+    assert (len(node.estimator), node.repeats, node.dropped) == (4, 1, 0)
+
+
 def test_social_force_node_in_3d(bus: InProcessBus) -> None:
     node = SocialForceNode(bus, "human", dims=3)
     out = None

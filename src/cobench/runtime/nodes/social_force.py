@@ -8,8 +8,11 @@ the estimator: a stale sample, or a repeat of the last point (confidence 0), doe
 
 In simulation (``sim_time=True``, ``cobench node social-force --sim-time``) it also follows
 ``/clock`` and publishes the estimate at every tick, its window ending at the tick's time:
-the force an executive deciding at that tick uses. These messages are sent reliably (a
-lockstep executive waits for them); hardware streams stay lossy.
+the force an executive deciding at that tick uses. A sample that arrives after the tick it
+was sent in (the two topics are not ordered with each other) is published again at that tick.
+These messages are sent reliably (a lockstep executive waits for them); hardware streams stay
+lossy. A sample stamped with the newest one's instant again (a restarted simulator resending
+its tick) is dropped as a repeat.
 """
 
 from __future__ import annotations
@@ -84,6 +87,8 @@ class SocialForceNode:
         """Messages published so far."""
         self.dropped = 0
         """Messages dropped as malformed or out of order."""
+        self.repeats = 0
+        """Samples dropped as repeats of the newest one's instant (same stamp)."""
         self.last: SocialForceMessage | None = None
         """The last message published."""
         self._lossy = not sim_time
@@ -153,7 +158,17 @@ class SocialForceNode:
                     newest - t,
                 )
                 self.estimator.clear()
+            if newest is not None and t == newest:
+                self.repeats += 1  # the same instant again (a restarted simulator's tick)
+                return None
             if not message.stale and message.confidence > 0:
                 position = np.array(message.position()[: self.dims], dtype=np.float64)
                 self.estimator.add(t, position)
-            return self._publish(t)
+            out = self._publish(t)
+            now = None if self._clock is None else self._clock.now()
+            if now is not None and 0.0 < now - t < RESTART_AFTER:
+                # /clock and the hand are separate topics, not ordered with each other: the
+                # tick this sample was sent in may have been taken first, and its estimate
+                # must include the sample
+                self._publish(now)
+            return out
