@@ -1,6 +1,8 @@
 """``cobench run ... --distributed``: every node its own process, supervised, and the same
 episode as the embedded run; a node killed with SIGKILL mid-episode is restarted and the
-episode goes on (the world waits for it: sim time does not pass)."""
+episode goes on (the world waits for it: sim time does not pass). A killed manager or
+simulator leaves the episode unchanged (the manager from SQLite, the simulator from its
+journal); a new executive or social force node starts afresh, so the episode completes."""
 
 from __future__ import annotations
 
@@ -8,17 +10,25 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
-from tests.runtime.prochelpers import cobench
 
 from cobench.experiments.scenarios.config import ScenarioConfig
 from cobench.experiments.scenarios.runner import run_scenario
 
 pytestmark = pytest.mark.slow
+
+
+def cobench(*args: str) -> list[str]:
+    """The command line of ``cobench ARGS`` with this interpreter."""
+    return [sys.executable, "-m", "cobench", *args]
+
 
 NODES = ["taskmanager", "social-force", "executive", "sim"]
 
@@ -58,15 +68,50 @@ class DistributedRun:
         return int(line.split("(pid ", 1)[1].split(")", 1)[0])
 
     def result(self, timeout: float = 240.0) -> dict[str, Any]:
-        stdout, _ = self.process.communicate(timeout=timeout)
+        assert self.process.stdout is not None
+        stdout = self.process.stdout.read()  # stderr is the reader thread's alone
+        self.process.wait(timeout=timeout)
         self._reader.join(timeout=5.0)
+        self.close()
         assert self.process.returncode == 0, "\n".join(self.lines)
         out: dict[str, Any] = json.loads(stdout)
         return out
 
+    def close(self) -> None:
+        """Kill the run if it is still going and close its pipes."""
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait(timeout=30.0)
+        for pipe in (self.process.stdout, self.process.stderr):
+            if pipe is not None:
+                pipe.close()
+
+
+@pytest.fixture
+def distributed() -> Iterator[Callable[..., DistributedRun]]:
+    """Starts distributed runs; any still going at the end of the test is killed."""
+    runs: list[DistributedRun] = []
+
+    def start(*args: str) -> DistributedRun:
+        runs.append(DistributedRun(*args))
+        return runs[-1]
+
+    yield start
+    for run in runs:
+        run.close()
+
 
 def _embedded(scenario: str, seed: int) -> dict[str, Any]:
     return run_scenario(ScenarioConfig(scenario, seed=seed)).to_dict()
+
+
+def _first_difference(ours: dict[str, Any], theirs: dict[str, Any]) -> str:
+    """Where two episodes part: the first differing event of each, or the differing keys."""
+    for k, (a, b) in enumerate(zip(ours["events"], theirs["events"], strict=False)):
+        if a != b:
+            return f"event {k}: distributed {a} but embedded {b}"
+    keys = [key for key in theirs if ours.get(key) != theirs[key]]
+    return f"events agree up to the shorter list; keys that differ: {keys}"
 
 
 def _by_name(out: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -74,16 +119,52 @@ def _by_name(out: dict[str, Any]) -> dict[str, dict[str, Any]]:
 
 
 @pytest.mark.parametrize("scenario", ["fig4", "fig5", "fig6"])
-def test_a_distributed_run_is_the_embedded_run_plus_its_processes(scenario: str) -> None:
-    run = DistributedRun(scenario, "--seed", "0")
+def test_a_distributed_run_is_the_embedded_run_plus_its_processes(
+    scenario: str, distributed: Callable[..., DistributedRun]
+) -> None:
+    run = distributed(scenario, "--seed", "0")
     out = run.result()
     processes = out.pop("processes")
-    assert json.dumps(out) == json.dumps(_embedded(scenario, 0))
+    embedded = _embedded(scenario, 0)
+    assert json.dumps(out) == json.dumps(embedded), _first_difference(out, embedded)
     assert [p["name"] for p in processes] == NODES
     pids = [p["pid"] for p in processes]
     assert len(set(pids)) == len(NODES)
     assert os.getpid() not in pids
-    assert all(p["restarts"] == 0 and p["exit"] == 0 for p in processes), processes
+    launch = "\n".join(line for line in run.lines if line.startswith("[launch]"))
+    assert all(p["restarts"] == 0 and p["exit"] == 0 for p in processes), (
+        f"{json.dumps(processes)}\n{launch}"
+    )
+
+
+def test_a_recorded_distributed_run_has_every_decision_of_the_embedded_recording(
+    distributed: Callable[..., DistributedRun], tmp_path: Path
+) -> None:
+    from cobench.runtime.recording import replay
+
+    path = tmp_path / "distributed.mcap"
+    out = distributed("fig5", "--seed", "0", "--record", str(path)).result()
+    names = [p["name"] for p in out["processes"]]
+    assert names == ["taskmanager", "social-force", "executive", "recorder", "sim"]
+    assert _by_name(out)["recorder"]["exit"] == 0  # stopped after the sim, the file closed
+    report = replay(path)
+    assert report.ok, report.to_dict(limit=3)
+    embedded = tmp_path / "embedded.mcap"
+    run_scenario(ScenarioConfig("fig5", seed=0), record=embedded)
+    assert report.decisions == replay(embedded).decisions > 0  # the recorder was there first
+
+
+def test_a_distributed_recording_that_cannot_be_written_starts_nothing(tmp_path: Path) -> None:
+    missing = tmp_path / "no-such-folder" / "run.mcap"
+    done = subprocess.run(
+        cobench("run", "fig5", "--distributed", "--record", str(missing)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 2
+    assert f"the folder {missing.parent} does not exist" in done.stderr
+    assert "[launch]" not in done.stderr
 
 
 def _kill_mid_episode(run: DistributedRun, node: str) -> int:
@@ -95,23 +176,32 @@ def _kill_mid_episode(run: DistributedRun, node: str) -> int:
     return pid
 
 
-def test_a_killed_task_manager_comes_back_and_the_episode_is_unchanged() -> None:
-    run = DistributedRun("fig5", "--seed", "0")
-    killed = _kill_mid_episode(run, "taskmanager")
+@pytest.mark.parametrize("node", ["taskmanager", "sim"])
+def test_a_killed_manager_or_simulator_comes_back_and_the_episode_is_unchanged(
+    node: str, distributed: Callable[..., DistributedRun]
+) -> None:
+    run = distributed("fig5", "--seed", "0")
+    killed = _kill_mid_episode(run, node)
     out = run.result()
-    manager = _by_name(out)["taskmanager"]
-    assert manager["restarts"] >= 1
-    assert manager["pids"][0] == killed
-    assert any("taskmanager exited with signal SIGKILL" in line for line in run.lines)
-    processes = out.pop("processes")
+    entry = _by_name(out)[node]
+    assert entry["restarts"] == 1
+    assert entry["pids"][0] == killed
+    assert any(f"{node} exited with signal SIGKILL" in line for line in run.lines)
+    if node == "sim":  # the new simulator replayed its journal to where the dead one was
+        assert any("[sim] sim: replayed the episode to t=" in line for line in run.lines)
+    out.pop("processes")
     # Nothing acknowledged was lost and nothing applied twice: requests were asked again
     # under their ids, and the world waited, so the episode is the embedded one.
-    assert json.dumps(out) == json.dumps(_embedded("fig5", 0)), processes
+    embedded = _embedded("fig5", 0)
+    log = "\n".join(line for line in run.lines if not line.startswith("[launch] started"))
+    assert json.dumps(out) == json.dumps(embedded), f"{_first_difference(out, embedded)}\n{log}"
 
 
 @pytest.mark.parametrize("node", ["executive", "social-force"])
-def test_a_killed_node_is_restarted_and_the_episode_completes(node: str) -> None:
-    run = DistributedRun("fig5", "--seed", "0")
+def test_a_killed_node_is_restarted_and_the_episode_completes(
+    node: str, distributed: Callable[..., DistributedRun]
+) -> None:
+    run = distributed("fig5", "--seed", "0")
     killed = _kill_mid_episode(run, node)
     out = run.result()
     entry = _by_name(out)[node]

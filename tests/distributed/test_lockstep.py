@@ -30,11 +30,11 @@ def parts(tmp_path: Path) -> Iterator[Any]:
     manager = TaskTreeManager(load_task_definition(TASK), store, bus).start()
     opened: list[Any] = []
 
-    def start(config: ScenarioConfig) -> SimRun:
+    def start(config: ScenarioConfig, journal: Path | None = None) -> SimRun:
         if config.policy is not Policy.RANDOM:
             opened.append(SocialForceNode(bus, "human", social_force_params(config), sim_time=True))
         opened.append(start_executive(bus, config))
-        return SimRun(bus, config, startup=10.0)
+        return SimRun(bus, config, startup=10.0, journal=journal)
 
     yield bus, start
     for part in reversed(opened):
@@ -69,6 +69,32 @@ def test_lockstep_student_and_instructor_episodes_are_the_embedded_ones(
     _same(ScenarioConfig(scenario, seed=1), start)
 
 
+def test_a_simulator_started_again_on_its_journal_goes_on_with_the_same_episode(
+    parts: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
+
+    bus, start = parts
+    config = ScenarioConfig("fig5", seed=0)
+    journal = tmp_path / "sim.journal"
+    first = start(config, journal)
+
+    def die_at_five_seconds(payload: bytes) -> None:
+        if decode_clock(payload) >= 5.0:
+            first.stop()  # its world is gone with it: only the journal is left
+
+    dying = bus.subscribe(CLOCK_TOPIC, die_at_five_seconds)
+    first.run()
+    dying.close()
+    ticks: list[float] = []
+    bus.subscribe(CLOCK_TOPIC, lambda payload: ticks.append(decode_clock(payload)))
+    resumed = SimRun(bus, config, startup=10.0, journal=journal).run().to_dict()
+    assert json.dumps(resumed) == json.dumps(run_scenario(config).to_dict())
+    # The second simulator replayed the first one's ticks without sending them again.
+    assert ticks[0] == pytest.approx(5.01)
+    assert "replayed the episode to t=5.01 s; live again" in capsys.readouterr().out
+
+
 def test_an_executive_for_another_episode_is_refused_before_anything_moves(parts: Any) -> None:
     bus, start = parts
     start(ScenarioConfig("fig5", seed=0))  # the executive runs seed 0
@@ -84,3 +110,31 @@ def test_a_malformed_tick_is_answered_with_an_error_and_changes_nothing(parts: A
     assert not reply.ok
     assert "invalid tick request" in reply.error
     assert reply.events == []
+
+
+def test_a_lockstep_episode_recorded_from_the_bus_replays_every_decision(
+    parts: Any, tmp_path: Path
+) -> None:
+    from cobench.runtime.clock import CLOCK_TOPIC
+    from cobench.runtime.recording import McapRecorder, replay
+    from cobench.runtime.recording.topics import EPISODE_TOPICS
+
+    bus, start = parts
+    path = tmp_path / "distributed.mcap"
+    recorder = McapRecorder(path, bus, [*EPISODE_TOPICS, CLOCK_TOPIC])
+    try:
+        result = start(ScenarioConfig("fig5", seed=0)).run()
+    finally:
+        recorder.close()
+    report = replay(path)
+    assert report.ok, report.to_dict(limit=3)
+    decisions = sum(1 for e in result.events if e["agent"] == "robot")
+    assert report.decisions > decisions > 0  # a decision every 50 ms; events only on change
+
+
+def test_the_node_kinds_offer_every_scenario_and_policy() -> None:
+    from cobench.experiments.scenarios.config import SCENARIOS, Policy
+    from cobench.experiments.scenarios.node_kinds import POLICY_NAMES, SCENARIO_NAMES
+
+    assert tuple(SCENARIOS) == SCENARIO_NAMES
+    assert tuple(p.value for p in Policy) == POLICY_NAMES

@@ -358,6 +358,33 @@ def test_a_crashing_node_is_restarted_with_back_off_and_reported(launcher: Launc
     assert launch.process.wait(timeout=20) == 0
 
 
+def test_an_on_crash_node_is_restarted_after_a_signal_but_not_after_its_own_exit(
+    launcher: Launcher, tmp_path: Path
+) -> None:
+    marker = tmp_path / "crashed-once"
+    script = (
+        "import os, pathlib, signal\n"
+        f"marker = pathlib.Path({str(marker)!r})\n"
+        "if not marker.exists():\n"
+        "    marker.touch()\n"
+        "    os.kill(os.getpid(), signal.SIGKILL)\n"
+        "print('failing on purpose', flush=True)\n"
+        "raise SystemExit(2)\n"
+    )
+    launch = launcher.start(
+        doc(
+            {"name": "sim", "command": ["python", "-c", script], "restart": "on-crash"},
+            backoff={"initial": 0.1},
+        )
+    )
+    assert launch.process.wait(timeout=60) == 1  # its own verdict (code 2) ended it
+    log = launch.stderr()
+    assert "sim exited with signal SIGKILL" in log
+    assert log.count("restarting sim in") == 1
+    assert "sim exited with code 2" in log
+    assert "sim is not restarted (restart: on-crash)" in log
+
+
 def test_the_launcher_exits_once_every_node_has_ended(launcher: Launcher) -> None:
     launch = launcher.start(
         doc(

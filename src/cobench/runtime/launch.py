@@ -8,7 +8,7 @@ A launch file (YAML) names the nodes::
       - name: taskmanager
         kind: taskmanager             # a `cobench node` kind ...
         args: [--task, construction]
-        restart: on-failure           # on-failure (default) | always | never
+        restart: on-failure           # on-failure (default) | on-crash | always | never
       - name: logger
         command: [python, -c, "..."]  # ... or any command (cobench / python: this one's)
         env: {LOG_LEVEL: debug}
@@ -27,8 +27,9 @@ client connected to ``endpoint`` (``cobench tasks show --connect tcp/127.0.0.1:7
 ``kind`` node whose ``args`` give ``--listen`` or ``--connect`` is left as written.
 
 **Supervision.** A node that exits is restarted as its ``restart`` says (``on-failure``: on a
-non-zero exit or a signal) after a back-off of 0.5 s, doubling up to 10 s, reset once it has
-stayed up 30 s; after 5 quick exits in a row it is reported as failing (and still restarted).
+non-zero exit or a signal; ``on-crash``: on a signal only) after a back-off of 0.5 s,
+doubling up to 10 s, reset once it has stayed up 30 s; after 5 quick exits in a row it is
+reported as failing (and still restarted).
 ``never`` nodes that end stay ended; the launcher exits by itself once no node runs or will
 (0 if the last exits were all clean, else 1).
 
@@ -90,6 +91,10 @@ class Restart(StrEnum):
 
     ALWAYS = "always"
     """After any exit."""
+
+    ON_CRASH = "on-crash"
+    """After a death by signal only (``kill -9``, a segfault): an exit, clean or not, is the
+    node's own verdict and ends it (a resumable simulator that reported a failure)."""
 
     NEVER = "never"
     """Never: an exit ends it."""
@@ -610,8 +615,10 @@ class Supervisor:
 
     def _schedule(self, child: _Child, now: float, *, started: bool, up: float = 0.0) -> None:
         spec, code = child.spec, child.last_code
-        restart = spec.restart is Restart.ALWAYS or (
-            spec.restart is Restart.ON_FAILURE and code != 0
+        restart = (
+            spec.restart is Restart.ALWAYS
+            or (spec.restart is Restart.ON_FAILURE and code != 0)
+            or (spec.restart is Restart.ON_CRASH and code is not None and code < 0)
         )
         if not restart:
             why = "it exited cleanly" if code == 0 else f"restart: {spec.restart.value}"
@@ -642,7 +649,8 @@ class Supervisor:
             self._signal(child, signal.SIGTERM)
         if running:
             self.log(f"stopping {len(running)} node(s)")
-        deadline = self.clock() + self.spec.stop_timeout
+        asked = self.clock()
+        deadline = asked + self.spec.stop_timeout
         while any(c.running for c in running) and self.clock() < deadline:
             if self._force.wait(0.05):
                 break
@@ -658,7 +666,8 @@ class Supervisor:
                 continue
             for reader in child.readers:
                 reader.join(timeout=2.0)
-            self.log(f"{child.spec.name} stopped ({describe_exit(code)})")
+            took = self.clock() - asked
+            self.log(f"{child.spec.name} stopped ({describe_exit(code)}) in {took:.1f} s")
             child.process = None
             child.last_code = code
         if self._bus is not None:

@@ -74,7 +74,7 @@ def add_parser(commands: Any) -> None:
         metavar="FILE.mcap",
         help="record every topic of the episode to an MCAP file, in simulated time (the hand "
         "as geometry_msgs/PointStamped, the rest as JSON); cobench replay FILE.mcap makes its "
-        "decisions again",
+        "decisions again. With --distributed, a cobench record process records the bus",
     )
     run.add_argument(
         "--distributed",
@@ -125,18 +125,15 @@ def main(args: argparse.Namespace) -> int:
     except (OrderingError, ValueError) as error:
         print(f"cobench run: {error}", file=sys.stderr)
         return 2
-    if args.distributed and args.record is not None:
-        print(
-            "cobench run: --record records an embedded run; to record a distributed one, "
-            "run cobench record against its bus",
-            file=sys.stderr,
-        )
-        return 2
     if args.distributed:
         from cobench.experiments.scenarios.distributed import run_distributed
+        from cobench.runtime.recording import RecordingError
 
         try:
-            out = run_distributed(config)
+            out = run_distributed(config, record=args.record)
+        except RecordingError as error:
+            print(f"cobench run: {error}", file=sys.stderr)
+            return 2
         except RuntimeError as error:
             print(f"cobench run: {error}", file=sys.stderr)
             return 1

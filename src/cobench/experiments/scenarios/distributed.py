@@ -18,7 +18,10 @@ bit: the same seed gives the same JSON, plus ``"processes"`` (one entry per node
 A node killed mid-run stops the world until the supervisor has it back: the manager comes
 back from SQLite (requests asked again under their ids), a new executive reconciles
 (:class:`~cobench.runtime.distributed.ExecutiveHost`), a new social force node starts from
-an empty window. The simulator itself holds the world: if it dies, the run fails.
+an empty window. The simulator holds the world, but it journals every answer it gets
+(:class:`~cobench.runtime.distributed.JournalBus`): started again (it restarts only after a
+crash, never after a failure it reported), it replays the episode from the journal to where
+the dead one was and goes on, so the episode is unchanged there too.
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cobench.experiments.scenarios.config import SCENARIOS, Policy, ScenarioConfig, ScenarioResult
+from cobench.experiments.scenarios.config import Policy, ScenarioConfig, ScenarioResult
 from cobench.experiments.scenarios.runner import (
     ROBOT,
     TASK,
@@ -52,6 +55,7 @@ from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.distributed import (
     ExecutiveHost,
     ForceFeed,
+    JournalBus,
     PatientTaskTree,
     RemoteArm,
     RemoteExecutive,
@@ -66,6 +70,7 @@ from cobench.runtime.nodes.messages import (
     Time,
     social_force_topic,
 )
+from cobench.runtime.recording.topics import DEFAULT_RECORD_TOPICS, RECORDER_STATUS
 from cobench.runtime.tasktree.client import TaskTreeClient
 from cobench.sim import layout
 from cobench.sim.predicates import WorldState
@@ -80,15 +85,6 @@ STARTUP = 60.0
 
 
 # -- the scenario's configuration on a command line --------------------------------------------
-
-
-def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    """The episode's options, shared by the ``sim`` and ``executive`` nodes."""
-    parser.add_argument("scenario", choices=list(SCENARIOS), help="which figure")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
-    parser.add_argument("--policy", choices=[p.value for p in Policy], default=Policy.SOCIAL.value)
-    parser.add_argument("--max-time", type=float, default=120.0, help="simulated seconds")
-    parser.add_argument("--order", help="fig6: skill node ids to teach, comma-separated")
 
 
 def scenario_arguments(config: ScenarioConfig) -> list[str]:
@@ -200,15 +196,82 @@ def start_executive(bus: Bus, config: ScenarioConfig) -> ExecutiveHost:
         force=None if feed is None else feed.at,
         status={"config": _summary(config)},
     )
-    if feed is not None:
-        close = host.close
+    decisions = DecisionPublisher(bus, host, social_force_params(config))
+    close = host.close
 
-        def close_all() -> None:
-            close()
+    def close_all() -> None:
+        close()
+        decisions.close()
+        if feed is not None:
             feed.close()
 
-        host.close = close_all  # type: ignore[method-assign]
+    host.close = close_all  # type: ignore[method-assign]
     return host
+
+
+class DecisionPublisher:
+    """Publishes each of the executive's decisions on ``/planner/decision`` and, with the
+    observation it was made from, on ``/planner/observation``, the hand samples of its force
+    window included (as an embedded recorded run does), so ``cobench record`` on the bus and
+    then ``cobench replay`` make the distributed run's decisions again.
+
+    The samples come from ``/hand/position``; before publishing, it waits (up to
+    ``timeout``) for the tick's newest sample, which the simulator published before the tick.
+    """
+
+    def __init__(self, bus: Bus, host: ExecutiveHost, params: Any, *, timeout: float = 3.0) -> None:
+        from cobench.runtime.nodes.messages import decode_hand_position
+        from cobench.runtime.recording.observation import HandWindows
+
+        self.bus = bus
+        self.host = host
+        self.timeout = timeout
+        self.windows = HandWindows(params)
+        self._newest: float | None = None
+        self._arrived = threading.Condition()
+        self._decode = decode_hand_position
+
+        def on_hand(payload: bytes) -> None:
+            try:
+                hand = self._decode(payload)
+            except MessageError:
+                return
+            with self._arrived:
+                if self._newest is not None and hand.t <= self._newest:
+                    return  # a restarted simulator sending its tick again: had it
+                self.windows.add(HUMAN, hand.t, hand.position()[:2])
+                self._newest = hand.t
+                self._arrived.notify_all()
+
+        self._subscription = bus.subscribe(HAND_TOPIC, on_hand)
+        host.executive.on_decision = self.publish
+
+    def close(self) -> None:
+        """Stop publishing."""
+        self._subscription.close()
+        if self.host.executive.on_decision == self.publish:
+            self.host.executive.on_decision = None
+
+    def publish(self, observation: Any, decision: Any) -> None:
+        """The decision, and its observation with the force as the samples it came from."""
+        from cobench.runtime.executive import zero_force
+        from cobench.runtime.recording.observation import ZERO_FORCE_RECORD, observation_message
+        from cobench.runtime.recording.topics import DECISION_TOPIC, OBSERVATION_TOPIC
+
+        if observation.force is zero_force:
+            force = dict(ZERO_FORCE_RECORD)
+        else:
+            request = self.host.request
+            wanted = None if request is None else request.sample_t
+            with self._arrived:
+                self._arrived.wait_for(
+                    lambda: wanted is None or (self._newest is not None and self._newest >= wanted),
+                    self.timeout,
+                )
+                force = self.windows.force_record(observation.t, exclude=(observation.agent,))
+        message = observation_message(observation, decision, force)
+        self.bus.publish(OBSERVATION_TOPIC, encode(message))
+        self.bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
 
 
 # -- the simulator node ------------------------------------------------------------------------
@@ -222,12 +285,27 @@ class SimRun:
         bus: the bus the other nodes are on.
         config: the episode.
         startup: seconds to wait for the other nodes.
+        journal: the episode's journal (:class:`~cobench.runtime.distributed.JournalBus`):
+            a simulator started again on it replays the episode to where the last one
+            died and goes on. None: no journal, a dead simulator's episode is lost.
+        recorder: wait for ``cobench record`` (its ``/recorder/status``) before the first
+            tick, so the recording has the episode from its start.
     """
 
-    def __init__(self, bus: Bus, config: ScenarioConfig, *, startup: float = STARTUP) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        config: ScenarioConfig,
+        *,
+        startup: float = STARTUP,
+        journal: Path | None = None,
+        recorder: bool = False,
+    ) -> None:
         self.bus = bus
         self.config = config
         self.startup = startup
+        self.journal = journal
+        self.recorder = recorder
         self.result: ScenarioResult | None = None
         self.error: str | None = None
         self._stop = threading.Event()
@@ -236,18 +314,14 @@ class SimRun:
         """End the episode at the next tick."""
         self._stop.set()
 
-    def wait_for_nodes(self) -> None:
+    def wait_for_nodes(self, *, resumed: bool = False) -> None:
         """Until the manager (with a fresh tree), the executive (running this episode) and,
         unless the policy needs no force, the social force node answer; ``RuntimeError``
-        saying which did not."""
+        saying which did not. Resuming an episode, only the executive is waited for (the
+        tree is not fresh, and the social force node follows the clock already)."""
         deadline = time.monotonic() + self.startup
-        tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
-        version = int(tree.snapshot()["version"])
-        if version != 0:
-            raise RuntimeError(
-                f"the task tree manager's tree is at version {version}, not fresh: start it "
-                "with a new --db for a new episode"
-            )
+        if not resumed:
+            self._fresh_tree()
         status = self._executive_status(deadline)
         wanted = _summary(self.config)
         if status.get("config") != wanted:
@@ -255,20 +329,34 @@ class SimRun:
                 f"the executive node runs {status.get('config')}, this simulator {wanted}: "
                 "start both with the same scenario arguments"
             )
-        if self.config.policy is not Policy.RANDOM:
+        if self.config.policy is not Policy.RANDOM and not resumed:
             self._social_force_ready(deadline)
+        if self.recorder and not resumed:
+            self._answered(RECORDER_STATUS, "no recorder (cobench record)", deadline)
+
+    def _fresh_tree(self) -> None:
+        tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
+        version = int(tree.snapshot()["version"])
+        if version != 0:
+            raise RuntimeError(
+                f"the task tree manager's tree is at version {version}, not fresh: start it "
+                "with a new --db for a new episode"
+            )
 
     def _executive_status(self, deadline: float) -> dict[str, Any]:
+        return self._answered(status_service(ROBOT), "no executive node", deadline)
+
+    def _answered(self, service: str, who: str, deadline: float) -> dict[str, Any]:
+        """The answer of ``service``, asked until ``deadline``; ``RuntimeError`` naming
+        ``who`` did not answer."""
         while True:
             try:
-                reply = self.bus.call(status_service(ROBOT), b"{}", 2.0)
-                status: dict[str, Any] = decode(reply)
+                status: dict[str, Any] = decode(self.bus.call(service, b"{}", 2.0))
                 return status
             except (ServiceUnavailableError, MessageError):
                 if time.monotonic() >= deadline or self._stop.is_set():
                     raise RuntimeError(
-                        f"no executive node answered {status_service(ROBOT)} within "
-                        f"{self.startup:g} s"
+                        f"{who} answered {service} within {self.startup:g} s"
                     ) from None
 
     def _social_force_ready(self, deadline: float) -> None:
@@ -295,9 +383,27 @@ class SimRun:
             subscription.close()
 
     def run(self) -> ScenarioResult:
-        """Wait for the nodes, play the episode, keep and return its result."""
-        self.wait_for_nodes()
-        bus = self.bus
+        """Wait for the nodes, play the episode (or resume it from the journal), keep and
+        return its result."""
+        journal = None
+        if self.journal is not None:
+            journal = JournalBus(self.bus, self.journal, _summary(self.config))
+        try:
+            return self._play(journal)
+        finally:
+            if journal is not None:
+                journal.close()
+
+    def _play(self, journal: JournalBus | None) -> ScenarioResult:
+        resumed = journal is not None and journal.resumed
+        self.wait_for_nodes(resumed=resumed)
+        bus: Bus = self.bus if journal is None else journal
+        if journal is not None and resumed:
+            print(
+                f"sim: resuming the episode: replaying the {journal.replayed} answers of "
+                f"{journal.path}",
+                flush=True,
+            )
 
         def robot(episode: Episode) -> RemoteExecutive:
             def sample_time() -> float | None:
@@ -313,9 +419,23 @@ class SimRun:
                 lambda: episode.bench.time,
             )
 
-        episode = Episode(self.config, None, bus=bus, robot=robot)
+        episode = Episode(
+            self.config,
+            None,
+            bus=bus,
+            robot=robot,
+            request_ids=None if journal is None else journal.request_ids(),
+        )
+        replaying = [resumed]
+
+        def on_tick(t: float) -> None:
+            if replaying[0] and journal is not None and not journal.replaying:
+                replaying[0] = False
+                print(f"sim: replayed the episode to t={t:.2f} s; live again", flush=True)
+            bus.publish(CLOCK_TOPIC, clock_message(t))
+
         try:
-            episode.on_tick = lambda t: bus.publish(CLOCK_TOPIC, clock_message(t))
+            episode.on_tick = on_tick
 
             def publish_sample(agent: str, t: float, xy: FloatArray) -> None:
                 z = float(episode.bench.hand_position()[2])
@@ -337,35 +457,6 @@ class SimRun:
 
 
 # -- the two node kinds ------------------------------------------------------------------------
-
-
-def add_node_kinds(kinds: Any, bus_arguments: Any) -> None:
-    """Add ``sim`` and ``executive`` to the ``cobench node`` kinds."""
-    sim = kinds.add_parser(
-        "sim",
-        help="the simulated workbench and scripted human of a scenario; the clock",
-        description="Plays a scenario's episode (MuJoCo workbench, scripted human) with the "
-        "other nodes: publishes /clock and /hand/position every tick and steps the executive "
-        "node in lockstep. Waits for a task tree manager with a fresh tree, the executive "
-        "node (same scenario arguments) and, unless --policy random, a social force node "
-        "with --sim-time. Writes the episode's JSON (as cobench run --json) to --result and "
-        "exits 0 once the episode has ended.",
-    )
-    add_scenario_arguments(sim)
-    sim.add_argument("--result", type=Path, help="where to write the episode's JSON")
-    bus_arguments(sim)
-    sim.set_defaults(handler=run_sim_node)
-
-    executive = kinds.add_parser(
-        "executive",
-        help="the robot's cooperative executive of a scenario, stepped by the sim node",
-        description="Serves /executive/robot/tick: the robot's planner and executive, "
-        "driving the sim node's arms and the task tree, on the social force node's estimate "
-        "for each tick. Takes the sim node's scenario arguments.",
-    )
-    add_scenario_arguments(executive)
-    bus_arguments(executive)
-    executive.set_defaults(handler=run_executive_node)
 
 
 def run_executive_node(args: argparse.Namespace) -> int:
@@ -394,9 +485,11 @@ def run_sim_node(args: argparse.Namespace) -> int:
         holder["config"] = config_of(args)
         if args.result is not None and not args.result.parent.is_dir():
             raise ValueError(f"--result: no folder {args.result.parent}")
+        if args.journal is not None and not args.journal.parent.is_dir():
+            raise ValueError(f"--journal: no folder {args.journal.parent}")
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
-        run = SimRun(bus, holder["config"])
+        run = SimRun(bus, holder["config"], journal=args.journal, recorder=args.wait_for_recorder)
         holder["run"] = run
         done = threading.Event()
 
@@ -447,15 +540,23 @@ def free_port() -> int:
         return int(probe.getsockname()[1])
 
 
-def run_distributed(config: ScenarioConfig, *, log: IO[str] | None = None) -> dict[str, Any]:
+def run_distributed(
+    config: ScenarioConfig, *, log: IO[str] | None = None, record: Path | None = None
+) -> dict[str, Any]:
     """Play ``config`` with each node in its own process; the ``cobench run --json`` object
     plus ``"processes"``. The nodes' log lines (``[name] ...``) go to ``log`` (stderr).
+    With ``record`` (an ``.mcap`` path), a ``cobench record --sim-time`` process records the
+    bus from before the first tick (``RecordingError`` at once if it cannot be written).
     ``RuntimeError`` if the episode did not run to its end (the simulator failed)."""
     from cobench.runtime.launch import LaunchSpec, NodeSpec, Restart, Supervisor, kind_command
     from cobench.runtime.signals import stop_on_signals
 
     stream = sys.stderr if log is None else log
     arguments = scenario_arguments(config)
+    if record is not None:
+        from cobench.runtime.recording import check_output
+
+        record = check_output(record).resolve()
     with tempfile.TemporaryDirectory(prefix="cobench-distributed-") as folder:
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         database = Path(folder) / f"{TASK}.taskdb"
@@ -469,7 +570,12 @@ def run_distributed(config: ScenarioConfig, *, log: IO[str] | None = None) -> di
             lead = social_force_params(config).lead
             nodes.append(node("social-force", ["--sim-time", "--lead", repr(lead)]))
         nodes.append(node("executive", arguments))
-        nodes.append(node("sim", [*arguments, "--result", str(result_path)], Restart.NEVER))
+        journal = Path(folder) / "sim.journal"
+        sim_args = [*arguments, "--result", str(result_path), "--journal", str(journal)]
+        if record is not None:
+            nodes.append(_recorder(record, endpoint))
+            sim_args.append("--wait-for-recorder")
+        nodes.append(node("sim", sim_args, Restart.ON_CRASH))
         spec = LaunchSpec(tuple(nodes), endpoint=endpoint, source="cobench run --distributed")
         supervisor = Supervisor(spec, out=stream, err=stream, finish_with="sim")
         with stop_on_signals(also=supervisor.stop):
@@ -482,3 +588,13 @@ def run_distributed(config: ScenarioConfig, *, log: IO[str] | None = None) -> di
         result: dict[str, Any] = json.loads(result_path.read_text())
     result["processes"] = supervisor.processes()
     return result
+
+
+def _recorder(path: Path, endpoint: str) -> Any:
+    """The ``cobench record`` node of a recorded distributed run (not restarted: a new one
+    would start the file again)."""
+    from cobench.runtime.launch import NodeSpec, Restart
+
+    argv = [sys.executable, "-m", "cobench", "record", str(path), "--connect", endpoint]
+    argv += ["--sim-time", "--topics", *DEFAULT_RECORD_TOPICS]
+    return NodeSpec("recorder", tuple(argv), Restart.NEVER)

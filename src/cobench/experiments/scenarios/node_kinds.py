@@ -49,6 +49,12 @@ def add_node_kinds(kinds: Any, bus_arguments: Callable[[argparse.ArgumentParser]
         "replays the episode to where the last one died and goes on; a journal of "
         "another episode is refused",
     )
+    sim.add_argument(
+        "--wait-for-recorder",
+        action="store_true",
+        help="before the first tick, also wait for cobench record (/recorder/status), so the "
+        "recording has the whole episode",
+    )
     bus_arguments(sim)
     sim.set_defaults(handler=_run_sim_node)
 

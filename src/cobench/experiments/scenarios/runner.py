@@ -184,6 +184,8 @@ class Episode:
             goes where :meth:`command_hand` says: a person at the browser).
         robot: builds the robot agent instead of the in-process executive (a distributed
             run's proxy of ``cobench node executive``); ``None``: the executive runs here.
+        request_ids: the ids of the agents' task tree requests when the manager is another
+            process (random by default; a resumable simulator's come from its journal).
 
     With ``database=None`` the episode starts no task tree manager: one must serve on
     ``bus`` already (``cobench node taskmanager``), with a fresh tree.
@@ -197,13 +199,14 @@ class Episode:
         bus: Bus | None = None,
         human: str = "scripted",
         robot: RobotFactory | None = None,
+        request_ids: Callable[[], str] | None = None,
     ) -> None:
         if human not in ("scripted", "remote"):
             raise ValueError(f"human must be 'scripted' or 'remote', got {human!r}")
         if database is None and bus is None:
             raise ValueError("an episode without its own manager (database=None) needs a bus")
         try:
-            self._build(config, database, bus, human, robot)
+            self._build(config, database, bus, human, robot, request_ids)
         except BaseException:
             self.close()  # nothing half-built outlives a failed start
             raise
@@ -215,6 +218,7 @@ class Episode:
         bus: Bus | None,
         human: str,
         robot: RobotFactory | None,
+        request_ids: Callable[[], str] | None,
     ) -> None:
         self.config = config
         seed = config.seed
@@ -235,8 +239,8 @@ class Episode:
         self.robot_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(self.bus)
         self.human_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(self.bus)
         if self.manager is None:  # a manager in another process may restart: ask again
-            self.robot_tree = PatientTaskTree(self.robot_tree)
-            self.human_tree = PatientTaskTree(self.human_tree)
+            self.robot_tree = PatientTaskTree(self.robot_tree, request_ids=request_ids)
+            self.human_tree = PatientTaskTree(self.human_tree, request_ids=request_ids)
         self.plans = plans = plans_of(self._snapshot())
         world = BenchWorld(bench)
         self.world = world

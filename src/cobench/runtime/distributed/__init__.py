@@ -3,12 +3,15 @@
 The simulator node is the clock: it publishes ``/clock`` and steps the executive node over a
 lockstep call (:mod:`~cobench.runtime.distributed.lockstep`); the executive drives the
 simulator's arms through :class:`RemoteArm` and decides on the social force node's estimate
-for the very tick (:class:`ForceFeed`). ``cobench run --distributed`` puts the pieces together
+for the very tick (:class:`ForceFeed`); the simulator journals what it hears
+(:class:`JournalBus`), so that, killed, it is started again and goes on.
+``cobench run --distributed`` puts the pieces together
 (``cobench.experiments.scenarios.distributed``).
 """
 
 from cobench.runtime.distributed.arms import ArmState, RemoteArm
 from cobench.runtime.distributed.force import ForceFeed
+from cobench.runtime.distributed.journal import JournalBus, JournalDivergenceError, JournalError
 from cobench.runtime.distributed.lockstep import (
     ExecutiveHost,
     RemoteExecutive,
@@ -24,6 +27,9 @@ __all__ = [
     "ArmState",
     "ExecutiveHost",
     "ForceFeed",
+    "JournalBus",
+    "JournalDivergenceError",
+    "JournalError",
     "PatientTaskTree",
     "RemoteArm",
     "RemoteExecutive",

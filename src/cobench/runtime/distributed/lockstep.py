@@ -266,6 +266,8 @@ class ExecutiveHost:
         self.force = force
         self.status = dict(status or {})
         self.ticks = 0
+        self.request: TickRequest | None = None
+        """The tick being made (or the last one)."""
         self._last: tuple[int, bytes] | None = None
         self._reconciled = False
         self._queue: queue.Queue[tuple[bytes, Reply] | None] = queue.Queue()
@@ -329,6 +331,7 @@ class ExecutiveHost:
             return encode(TickReply(seq=request.seq, ok=False, error=str(error)))
         self.world.clear()
         self.world.update(request.world)
+        self.request = request
         if not self._reconciled:
             self._reconcile()
         force = zero_force if self.force is None else self.force(request.t, request.sample_t)

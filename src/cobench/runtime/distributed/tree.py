@@ -14,6 +14,7 @@ from __future__ import annotations
 import logging
 import time
 import uuid
+from collections.abc import Callable
 from typing import Any
 
 from cobench.runtime.bus import ServiceUnavailableError
@@ -26,12 +27,21 @@ class PatientTaskTree:
     """The ``TaskTree`` methods over a :class:`TaskTreeClient`, each asked again (same
     request id) while the manager does not answer, for up to ``patience`` seconds.
 
-    Refusals (``TaskTreeError``) are raised at once: the manager answered.
+    Refusals (``TaskTreeError``) are raised at once: the manager answered. ``request_ids``
+    makes each request's id (random by default; a resumable simulator's come from its
+    journal, so a replayed request has its first id).
     """
 
-    def __init__(self, client: TaskTreeClient, *, patience: float = 120.0) -> None:
+    def __init__(
+        self,
+        client: TaskTreeClient,
+        *,
+        patience: float = 120.0,
+        request_ids: Callable[[], str] | None = None,
+    ) -> None:
         self.client = client
         self.patience = patience
+        self.request_ids = request_ids or (lambda: uuid.uuid4().hex)
         self.retries = 0
         """Requests that had to be asked again."""
 
@@ -48,7 +58,7 @@ class PatientTaskTree:
 
     def apply(self, op: str, node: str, agent: str) -> int:
         """``op`` on ``node`` by ``agent`` under one request id, however often it is asked."""
-        request_id = uuid.uuid4().hex
+        request_id = self.request_ids()
         return int(
             self._patiently(
                 f"{op} {node}",

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from cobench.runtime.recording.topics import CLOCK_TOPIC, DEFAULT_RECORD_TOPICS
+from cobench.runtime.recording.topics import CLOCK_TOPIC, DEFAULT_RECORD_TOPICS, RECORDER_STATUS
 from cobench.runtime.signals import stop_on_signals
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -35,7 +35,8 @@ def add_record_parser(commands: Any) -> None:
         "file until Ctrl-C or --duration: the hand as ROS 2 geometry_msgs/msg/PointStamped "
         "(CDR), the Kinect cloud as sensor_msgs/msg/PointCloud2, the rest as JSON channels. "
         "The file opens in Foxglove, the mcap tools and rosbags; cobench replay makes its "
-        "decisions again. Exit 0 recorded, 1 writing failed, 2 could not start.",
+        f"decisions again. Answers {RECORDER_STATUS} while it records. Exit 0 recorded, 1 "
+        "writing failed, 2 could not start.",
     )
     record.add_argument("file", type=Path, metavar="FILE.mcap", help="the file to write")
     record.add_argument(
@@ -175,6 +176,12 @@ def run_record(args: argparse.Namespace) -> int:
             except RecordingError as error:
                 print(f"cobench record: {error}", file=sys.stderr)
                 return 2
+            status = {
+                "file": str(args.file),
+                "topics": topics,
+                "time": "simulated" if clock else "wall",
+            }
+            bus.serve(RECORDER_STATUS, lambda _request, reply: reply(json.dumps(status).encode()))
             print(
                 f"cobench record: recording {len(topics)} topics to {args.file}; Ctrl-C to stop",
                 flush=True,

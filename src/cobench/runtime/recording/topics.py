@@ -44,6 +44,11 @@ DEFAULT_RECORD_TOPICS: tuple[str, ...] = (
 )
 """What ``cobench record`` subscribes to unless told otherwise."""
 
+RECORDER_STATUS = "/recorder/status"
+"""Served by ``cobench record`` once it records: ``{"file", "topics", "time"}``. A simulator
+that must not tick before the recorder listens (``cobench run --distributed --record``) waits
+for it."""
+
 ROS_TYPES: Mapping[str, RosType] = {
     HAND_TOPIC: POINT_STAMPED_TYPE,
     HAND_COMMAND_TOPIC: POINT_STAMPED_TYPE,

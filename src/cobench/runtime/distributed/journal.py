@@ -1,0 +1,209 @@
+"""The simulator's journal: every answer it got from the other nodes, so that a simulator
+killed mid-episode can be started again and go on from the tick it died at.
+
+The simulator node is deterministic given the answers to its calls (the executive's ticks,
+the task tree manager's replies): the same seed and the same answers make the same world, to
+the bit. :class:`JournalBus` wraps the node's bus and appends each answer to a file as it
+comes. Opened on a journal that already has answers (the node was restarted), it first
+*replays*: the episode runs again from its start at full speed, each call answered from the
+journal (and checked to be the very request the journal answered), nothing published (the
+other nodes saw it all the first time). When the journal runs out the bus goes live, at the
+state the dead simulator had reached; a call whose answer was lost with the process is simply
+asked again, which the executive (same ``seq``) and the manager (same request id: see
+:meth:`JournalBus.request_ids`) answer as before.
+
+One JSON object per line: a header (``format``, the episode, a nonce), then one entry per
+answered call (``service``, the request's digest, the reply in base64). A line cut short by the
+kill is dropped. A journal of another episode is refused, so a new run never replays an old one.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import itertools
+import json
+import logging
+import os
+import threading
+import uuid
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus, ServiceHandler, Subscription
+
+log = logging.getLogger(__name__)
+
+FORMAT = "cobench-journal/1"
+
+
+class JournalError(RuntimeError):
+    """The journal cannot be used: unreadable, or written by another episode."""
+
+
+class JournalDivergenceError(JournalError):
+    """A replayed call is not the one the journal answered: the simulator did not play the
+    same episode again (something in it is not deterministic)."""
+
+
+def request_digest(payload: bytes) -> str:
+    """A short digest of a request (the journal keeps the digest, not the request)."""
+    return hashlib.blake2b(payload, digest_size=16).hexdigest()
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One answered call."""
+
+    service: str
+    request: str
+    """:func:`request_digest` of the request."""
+    reply: bytes
+
+    def to_line(self) -> bytes:
+        """The entry as a journal line."""
+        record = {
+            "service": self.service,
+            "request": self.request,
+            "reply": base64.b64encode(self.reply).decode("ascii"),
+        }
+        return json.dumps(record, separators=(",", ":")).encode() + b"\n"
+
+    @classmethod
+    def from_record(cls, record: Any) -> Entry:
+        """An entry from its decoded line; ``ValueError`` if it is not one."""
+        if not isinstance(record, dict) or set(record) != {"service", "request", "reply"}:
+            raise ValueError(f"expected an object with service, request, reply, got {record!r}")
+        return cls(
+            str(record["service"]),
+            str(record["request"]),
+            base64.b64decode(record["reply"], validate=True),
+        )
+
+
+def _read(path: Path) -> tuple[dict[str, Any], list[Entry], int] | None:
+    """The journal's header, entries and the length of its complete lines; None if it is
+    missing or empty. ``JournalError`` if a complete line is not a journal line."""
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        return None
+    complete = data.rfind(b"\n") + 1  # a last line without its newline was cut by the kill
+    lines = data[:complete].splitlines()
+    if not lines:
+        return None
+    try:
+        header = json.loads(lines[0])
+    except ValueError as error:
+        raise JournalError(f"{path}: line 1 is not a journal header: {error}") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        raise JournalError(f"{path}: not a {FORMAT} file (its first line is {lines[0][:80]!r})")
+    entries = []
+    for number, line in enumerate(lines[1:], start=2):
+        try:
+            entries.append(Entry.from_record(json.loads(line)))
+        except ValueError as error:
+            raise JournalError(f"{path}: line {number} is not a journal entry: {error}") from None
+    return header, entries, complete
+
+
+class JournalBus:
+    """A :class:`~cobench.runtime.bus.Bus` that journals the answers to its calls and, on a
+    journal with answers already, replays them first (see the module doc).
+
+    Args:
+        bus: the node's bus (not closed by :meth:`close`).
+        path: the journal file; created if missing.
+        episode: what the journal is of (JSON): a journal of another episode is refused
+            with ``JournalError``.
+    """
+
+    def __init__(self, bus: Bus, path: Path, episode: Mapping[str, Any]) -> None:
+        self.bus = bus
+        self.path = path
+        self.episode = json.loads(json.dumps(dict(episode)))
+        found = _read(path)
+        self._pending: deque[Entry] = deque()
+        if found is None:
+            self.nonce = uuid.uuid4().hex
+            header = {"format": FORMAT, "episode": self.episode, "nonce": self.nonce}
+            path.write_bytes(json.dumps(header, separators=(",", ":")).encode() + b"\n")
+        else:
+            header, entries, complete = found
+            if header.get("episode") != self.episode:
+                raise JournalError(
+                    f"{path} is the journal of episode {header.get('episode')}, not of this "
+                    f"one ({self.episode}): give a new journal path for a new episode"
+                )
+            self.nonce = str(header.get("nonce", ""))
+            self._pending.extend(entries)
+            os.truncate(path, complete)
+        self.replayed = len(self._pending)
+        """Calls the journal had answered when it was opened (0: a fresh start)."""
+        self.suppressed = 0
+        """Messages not published because they were replayed."""
+        self._lock = threading.Lock()
+        self._file = path.open("ab")
+        self._ids = itertools.count(1)
+
+    @property
+    def resumed(self) -> bool:
+        """Whether the journal had answers when opened: the episode is being resumed."""
+        return self.replayed > 0
+
+    @property
+    def replaying(self) -> bool:
+        """Whether calls are still answered from the journal."""
+        return bool(self._pending)
+
+    def request_ids(self) -> Callable[[], str]:
+        """Request ids for the task tree that are the same in a replay: ``<nonce>-<n>``, the
+        nonce the journal's own (unique to this episode)."""
+        return lambda: f"{self.nonce}-{next(self._ids)}"
+
+    def publish(self, topic: str, payload: bytes, *, lossy: bool = False) -> None:
+        """Publish, unless replaying (the message went out the first time)."""
+        if self._pending:
+            self.suppressed += 1
+            return
+        self.bus.publish(topic, payload, lossy=lossy)
+
+    def subscribe(self, topic: str, callback: Callable[[bytes], None]) -> Subscription:
+        """The inner bus's subscription."""
+        return self.bus.subscribe(topic, callback)
+
+    def serve(self, service: str, handler: ServiceHandler) -> Subscription:
+        """The inner bus's service."""
+        return self.bus.serve(service, handler)
+
+    def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
+        """The journal's answer while replaying (``JournalDivergenceError`` if this is not the
+        call it answered), else the inner bus's answer, journaled before it is returned."""
+        digest = request_digest(request)
+        with self._lock:
+            if self._pending:
+                entry = self._pending.popleft()
+                if (entry.service, entry.request) != (service, digest):
+                    number = self.replayed - len(self._pending)
+                    raise JournalDivergenceError(
+                        f"replayed call {number} of {self.replayed} is {service} (request "
+                        f"{digest}), but the journal answered {entry.service} (request "
+                        f"{entry.request}) there: this simulator did not replay the same "
+                        "episode"
+                    )
+                if not self._pending:
+                    log.info("journal %s replayed (%d calls): live", self.path, self.replayed)
+                return entry.reply
+        reply = self.bus.call(service, request, timeout)
+        with self._lock:
+            self._file.write(Entry(service, digest, reply).to_line())
+            self._file.flush()  # in the OS's hands: a kill -9 of this process keeps it
+        return reply
+
+    def close(self) -> None:
+        """Close the journal file (the inner bus stays open)."""
+        with self._lock:
+            self._file.close()
