@@ -568,6 +568,43 @@ def test_planner_node_in_process_names_each_sample_and_follows_the_workbench(
         assert node.dropped == 2
 
 
+def test_a_recording_of_the_planner_node_replays_every_decision(
+    tree_bus: tuple[Bus, TaskTreeClient], tmp_path: Path
+) -> None:
+    """The planner node publishes each decision's observation, so a recorded live system
+    (no simulator) is checked by cobench replay like a simulated run."""
+    from cobench.runtime.nodes.planner import PlannerNode
+    from cobench.runtime.recording import McapRecorder, replay
+
+    bus, _ = tree_bus
+    path = tmp_path / "live.mcap"
+    recorder = McapRecorder(path, bus, ["/hand/position", "/planner/observation"])
+    observations = Inbox(bus, "/planner/observation")
+    gx, gy = _locate_blue_goal()
+    last = 1 + 29 / 30
+    with PlannerNode(bus, "peer", role="join_bases") as node:
+        for k in range(30):  # the hand sweeps in over locate_blue's goal, then leaves
+            x = gx - 0.3 + 0.02 * k if k < 15 else gx + 0.3
+            bus.publish("/hand/position", hand(1 + k / 30, x, gy), lossy=True)
+            time.sleep(0.02)
+        # The newest sample always gets a decision (older pending ones may be skipped).
+        wait_for(
+            lambda: any(abs(m["t"] - last) < 1e-6 for _, m in observations.snapshot()),
+            5.0,
+            "the last",
+        )
+        decided = node.decisions
+    recorder.close()
+    got = [m for _, m in observations.snapshot()]
+    assert len(got) == decided >= 10
+    actions = {m["decision"]["action"] for m in got}
+    assert "abort" in actions  # a real decision under a real force, not a flat stream
+    assert len(actions) > 1
+    report = replay(path)
+    assert report.ok, report.to_dict(limit=3)
+    assert report.decisions == decided
+
+
 def test_planner_node_in_process_reports_a_quiet_stream_and_its_return(
     tree_bus: tuple[Bus, TaskTreeClient],
 ) -> None:

@@ -5,7 +5,9 @@ task tree (``/task_tree/get`` once at start, then every ``/task_tree/state``), s
 nodes' keyframes where the blocks are (their layout positions, or ``/workbench/state`` once it
 is published) and asks a :class:`~cobench.planning.RolePlanner` for a decision after every
 sample. The decision goes out on ``/planner/decision`` (``Decision.to_dict()``, whose ``t`` is
-the stamp of the hand sample that caused it).
+the stamp of the hand sample that caused it), and with everything it was made from (the hand
+samples of the force window included) on ``/planner/observation``, so ``cobench replay`` makes
+a recorded live system's decisions again, as a simulated one's.
 
 The node does not act: it is the decision half of a cooperative executive, for a robot (or a
 test, or a benchmark) that carries decisions out elsewhere. What the agent holds comes from the
@@ -57,6 +59,8 @@ from cobench.runtime.bus import (
 from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, decode_hand_position
+from cobench.runtime.recording.observation import HandWindows, observation_message
+from cobench.runtime.recording.topics import OBSERVATION_TOPIC
 from cobench.runtime.tasktree.manager import GET, STATE
 from cobench.socialforce import SocialForceField, SocialForceParams
 
@@ -215,6 +219,8 @@ class PlannerNode:
         self.stale_after = float(stale_after)
         self.source = check_name(source)
         self.field = SocialForceField(force_params or SocialForceParams())
+        self.windows = HandWindows(self.field.params)
+        """The samples of the force window, for each decision's ``/planner/observation``."""
         self._keyframe_fn = keyframes
         self._auto_keyframes = keyframes is None
         self.library_dir = library_dir
@@ -462,9 +468,12 @@ class PlannerNode:
                     self.dropped += 1
                     continue
                 self.field = SocialForceField(self.field.params)  # the clock restarted
+                self.windows = HandWindows(self.field.params)
             self._last_t = sample.t
             if not sample.stale and sample.confidence > 0:
-                self.field.add(HUMAN, sample.t, [sample.point.x, sample.point.y])
+                xy = [sample.point.x, sample.point.y]
+                self.field.add(HUMAN, sample.t, xy)
+                self.windows.add(HUMAN, sample.t, xy)
             if kept is not None:
                 self.skipped += 1
             kept = sample
@@ -529,6 +538,9 @@ class PlannerNode:
             self._halted = True
         elif decision.action is not Action.WAIT:
             self._halted = False
+        force = self.windows.force_record(observation.t, exclude=(self.agent,))
+        message = observation_message(observation, decision, force)
+        self.bus.publish(OBSERVATION_TOPIC, encode(message))
         self.bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
         self.decisions += 1
         self.last = decision
