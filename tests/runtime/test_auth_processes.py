@@ -209,6 +209,20 @@ def test_authenticate_without_a_secret_exits_2_naming_it(
 
 @pytest.mark.slow
 @COMMANDS
+def test_a_secret_without_authenticate_exits_2_rather_than_authenticate_no_one(
+    command: list[str], tmp_path: Path
+) -> None:
+    db = tmp_path / "t.taskdb"
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    args = ["--auth-secret", SECRET, "--listen", endpoint, "--db", str(db)]
+    result = run_cli(*command, *args)
+    assert result.returncode == 2, result.stderr
+    assert "--auth-secret without --authenticate" in result.stderr
+    assert not db.exists()
+
+
+@pytest.mark.slow
+@COMMANDS
 def test_the_transport_token_as_the_secret_exits_2(command: list[str], tmp_path: Path) -> None:
     for stderr in (
         refused_manager(command, tmp_path, "--token", TOKEN, "--auth-secret", TOKEN),

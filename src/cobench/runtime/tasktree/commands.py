@@ -24,11 +24,10 @@ def add_authenticate_argument(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--auth-secret",
-        default=os.environ.get("COBENCH_AUTH_SECRET"),
         metavar="SECRET",
         help="the agents' secret, from which their keys are derived; only the manager and the "
         "operator hold it, and it must differ from --token (default: $COBENCH_AUTH_SECRET, "
-        "which keeps it out of the process list)",
+        "which keeps it out of the process list); only with --authenticate",
     )
 
 
@@ -112,8 +111,16 @@ def run_manager(args: argparse.Namespace) -> int:
 
     listen = tuple(args.listen or [DEFAULT_ENDPOINT])
     authenticator = None
+    given = getattr(args, "auth_secret", None)
+    if given and not getattr(args, "authenticate", False):
+        print(
+            "cobench taskmanager: --auth-secret without --authenticate: this manager would "
+            "authenticate no one; add --authenticate, or leave the secret out",
+            file=sys.stderr,
+        )
+        return 2
     if getattr(args, "authenticate", False):
-        secret = getattr(args, "auth_secret", None)
+        secret = given or os.environ.get("COBENCH_AUTH_SECRET")
         if not secret:
             print(
                 "cobench taskmanager: --authenticate needs the agents' secret, from which their "
