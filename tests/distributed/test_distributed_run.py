@@ -154,6 +154,18 @@ def test_a_recorded_distributed_run_has_every_decision_of_the_embedded_recording
     assert report.decisions == replay(embedded).decisions > 0  # the recorder was there first
 
 
+def test_a_recorder_killed_mid_episode_fails_the_run_naming_the_incomplete_file(
+    distributed: Callable[..., DistributedRun], tmp_path: Path
+) -> None:
+    path = tmp_path / "distributed.mcap"
+    run = distributed("fig5", "--seed", "0", "--record", str(path))
+    _kill_mid_episode(run, "recorder")
+    assert run.process.wait(timeout=240) == 1
+    run.close()
+    assert any("the recorder did not record the whole episode" in line for line in run.lines)
+    assert any(f"{path} is incomplete" in line for line in run.lines)
+
+
 def test_a_distributed_recording_that_cannot_be_written_starts_nothing(tmp_path: Path) -> None:
     missing = tmp_path / "no-such-folder" / "run.mcap"
     done = subprocess.run(

@@ -109,6 +109,7 @@ def test_a_journal_of_another_episode_is_refused_and_left_as_it_was(
     [
         (b"hello\n", "line 1 is not a journal header"),
         (b'{"format": "something-else"}\n', "not a cobench-journal/1 file"),
+        (b'{"format": "cobench-journal/1", "episode": {}}\n', "the header has no nonce"),
     ],
 )
 def test_a_file_that_is_not_a_journal_is_refused(
@@ -121,12 +122,63 @@ def test_a_file_that_is_not_a_journal_is_refused(
     assert path.read_bytes() == content
 
 
-def test_a_damaged_entry_is_refused_with_its_line(bus: InProcessBus, tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "line",
+    [
+        b'{"service": "/count"}',
+        b'{"service": "/count", "request": "00", "reply": 5}',
+        b'{"service": "/count", "request": "00", "reply": "not base64!"}',
+        b'{"published": 0}',  # fewer than the count before it
+        b'{"published": true}',
+        b"[1, 2]",
+    ],
+)
+def test_a_damaged_entry_is_refused_with_its_line(
+    bus: InProcessBus, tmp_path: Path, line: bytes
+) -> None:
     Counter(bus)
     path = tmp_path / "sim.journal"
-    _session(bus, path, [b"a"])
-    path.write_bytes(path.read_bytes() + b'{"service": "/count"}\n')
-    with pytest.raises(JournalError, match="line 3 is not a journal entry"):
+    journal = JournalBus(bus, path, EPISODE)
+    journal.call("/count", b"a")
+    journal.publish("/clock", b"1")
+    journal.close()
+    path.write_bytes(path.read_bytes() + line + b"\n")
+    with pytest.raises(JournalError, match="line 4 is not a journal entry"):
+        JournalBus(bus, path, EPISODE)
+
+
+def test_what_the_dead_simulator_published_after_its_last_answer_is_not_sent_again(
+    bus: InProcessBus, tmp_path: Path
+) -> None:
+    Counter(bus)
+    published: list[bytes] = []
+    bus.subscribe("/clock", published.append)
+    path = tmp_path / "sim.journal"
+    first = JournalBus(bus, path, EPISODE)
+    first.publish("/clock", b"1")
+    first.call("/count", b"a")
+    first.publish("/clock", b"2")  # ... and the kill came before the next call
+    first.close()
+    again = JournalBus(bus, path, EPISODE)
+    again.publish("/clock", b"1")
+    assert again.call("/count", b"a") == b"1:a"
+    assert again.replaying  # a message still to hold back
+    again.publish("/clock", b"2")
+    assert not again.replaying
+    again.publish("/clock", b"3")
+    again.close()
+    assert published == [b"1", b"2", b"3"]
+    assert again.suppressed == 2
+
+
+def test_the_journal_of_an_ended_episode_is_refused(bus: InProcessBus, tmp_path: Path) -> None:
+    Counter(bus)
+    path = tmp_path / "sim.journal"
+    journal = JournalBus(bus, path, EPISODE)
+    journal.call("/count", b"a")
+    journal.end()
+    journal.close()
+    with pytest.raises(JournalError, match="an episode that has ended"):
         JournalBus(bus, path, EPISODE)
 
 

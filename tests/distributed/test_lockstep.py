@@ -26,9 +26,18 @@ from cobench.tasks import load_task_definition
 @pytest.fixture
 def parts(tmp_path: Path) -> Iterator[Any]:
     bus = InProcessBus()
-    store = TaskStore(tmp_path / "tree.taskdb")
-    manager = TaskTreeManager(load_task_definition(TASK), store, bus).start()
+    managers: list[tuple[TaskTreeManager, TaskStore]] = []
     opened: list[Any] = []
+
+    def new_manager() -> None:
+        """A manager with a fresh tree (its own new file) in place of the running one."""
+        for manager, store in managers:
+            manager.stop()
+            store.close()
+        store = TaskStore(tmp_path / f"tree-{len(managers)}.taskdb")
+        managers.append((TaskTreeManager(load_task_definition(TASK), store, bus).start(), store))
+
+    new_manager()
 
     def start(config: ScenarioConfig, journal: Path | None = None) -> SimRun:
         if config.policy is not Policy.RANDOM:
@@ -36,9 +45,10 @@ def parts(tmp_path: Path) -> Iterator[Any]:
         opened.append(start_executive(bus, config))
         return SimRun(bus, config, startup=10.0, journal=journal)
 
-    yield bus, start
+    yield bus, start, new_manager
     for part in reversed(opened):
         part.close()
+    manager, store = managers[-1]
     manager.stop()
     store.close()
     bus.close()
@@ -51,12 +61,12 @@ def _same(config: ScenarioConfig, start: Any) -> None:
 
 
 def test_a_lockstep_peer_episode_is_the_embedded_one(parts: Any) -> None:
-    _, start = parts
+    _, start, _ = parts
     _same(ScenarioConfig("fig5", seed=0), start)
 
 
 def test_a_lockstep_random_baseline_needs_no_social_force(parts: Any) -> None:
-    _, start = parts
+    _, start, _ = parts
     _same(ScenarioConfig("fig5", seed=2, policy=Policy.RANDOM), start)
 
 
@@ -65,7 +75,7 @@ def test_a_lockstep_random_baseline_needs_no_social_force(parts: Any) -> None:
 def test_lockstep_student_and_instructor_episodes_are_the_embedded_ones(
     parts: Any, scenario: str
 ) -> None:
-    _, start = parts
+    _, start, _ = parts
     _same(ScenarioConfig(scenario, seed=1), start)
 
 
@@ -74,7 +84,7 @@ def test_a_simulator_started_again_on_its_journal_goes_on_with_the_same_episode(
 ) -> None:
     from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
 
-    bus, start = parts
+    bus, start, _ = parts
     config = ScenarioConfig("fig5", seed=0)
     journal = tmp_path / "sim.journal"
     first = start(config, journal)
@@ -95,8 +105,53 @@ def test_a_simulator_started_again_on_its_journal_goes_on_with_the_same_episode(
     assert "replayed the episode to t=5.01 s; live again" in capsys.readouterr().out
 
 
+def _die_at(run: SimRun, bus: InProcessBus, t: float) -> None:
+    """Play ``run`` until sim time ``t``, then stop it: it leaves only its journal."""
+    from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
+
+    def stop_at(payload: bytes) -> None:
+        if decode_clock(payload) >= t:
+            run.stop()
+
+    subscription = bus.subscribe(CLOCK_TOPIC, stop_at)
+    run.run()
+    subscription.close()
+
+
+def test_a_journal_is_not_replayed_against_a_fresh_manager(parts: Any, tmp_path: Path) -> None:
+    bus, start, new_manager = parts
+    config = ScenarioConfig("fig5", seed=0, policy=Policy.RANDOM, max_time=8.0)
+    journal = tmp_path / "sim.journal"
+    _die_at(start(config, journal), bus, 5.0)
+    new_manager()  # a new --db: the tree the journal saw is gone
+    with pytest.raises(RuntimeError, match=r"tree is at version 0, but .* saw it at version 2"):
+        SimRun(bus, config, startup=5.0, journal=journal).run()
+
+
+def test_the_journal_of_an_episode_that_ended_is_not_replayed(parts: Any, tmp_path: Path) -> None:
+    from cobench.runtime.distributed import JournalDivergenceError, JournalError
+
+    bus, start, _ = parts
+    config = ScenarioConfig("fig5", seed=0, policy=Policy.RANDOM, max_time=2.0)
+    journal = tmp_path / "sim.journal"
+    kept: list[Any] = []
+    result = start(config, journal).run(kept.append)
+    assert kept == [result]  # kept before the journal was marked ended
+    before = journal.read_bytes()
+    with pytest.raises(JournalError, match="an episode that has ended"):
+        SimRun(bus, config, startup=5.0, journal=journal).run()
+    assert journal.read_bytes() == before
+    # Unmarked, and with an answer the episode never asks for: the replay says it diverged.
+    lines = before.splitlines(keepends=True)
+    assert lines[-1] == b'{"ended":true}\n'
+    calls = [line for line in lines if line.startswith(b'{"service"')]
+    journal.write_bytes(b"".join([*lines[:-1], calls[-1]]))
+    with pytest.raises(JournalDivergenceError, match=r"answers of .* left over"):
+        SimRun(bus, config, startup=5.0, journal=journal).run()
+
+
 def test_an_executive_for_another_episode_is_refused_before_anything_moves(parts: Any) -> None:
-    bus, start = parts
+    bus, start, _ = parts
     start(ScenarioConfig("fig5", seed=0))  # the executive runs seed 0
     other = SimRun(bus, ScenarioConfig("fig5", seed=1), startup=5.0)
     with pytest.raises(RuntimeError, match="same scenario arguments"):
@@ -104,7 +159,7 @@ def test_an_executive_for_another_episode_is_refused_before_anything_moves(parts
 
 
 def test_a_malformed_tick_is_answered_with_an_error_and_changes_nothing(parts: Any) -> None:
-    bus, start = parts
+    bus, start, _ = parts
     start(ScenarioConfig("fig5", seed=0, policy=Policy.RANDOM))
     reply = decode(bus.call(tick_service("robot"), b'{"seq": "one"}', 5.0), TickReply)
     assert not reply.ok
@@ -119,7 +174,7 @@ def test_a_lockstep_episode_recorded_from_the_bus_replays_every_decision(
     from cobench.runtime.recording import McapRecorder, replay
     from cobench.runtime.recording.topics import EPISODE_TOPICS
 
-    bus, start = parts
+    bus, start, _ = parts
     path = tmp_path / "distributed.mcap"
     recorder = McapRecorder(path, bus, [*EPISODE_TOPICS, CLOCK_TOPIC])
     try:

@@ -114,6 +114,8 @@ BAD: list[tuple[str, Any, str]] = [
     ("no name", doc({"kind": "planner"}), "'name' must be"),
     ("bad name", doc({"name": "a b", "kind": "planner"}), "'name' must be"),
     ("bad restart", doc({**TM, "restart": "sometimes"}), "'restart' must be one of"),
+    ("negative max_restarts", doc({**TM, "max_restarts": -1}), "'max_restarts' must be"),
+    ("max_restarts not a count", doc({**TM, "max_restarts": "3"}), "'max_restarts' must be"),
     ("args with command", doc({"name": "x", "command": ["true"], "args": []}), "'args' go"),
     ("args not a list", doc({**TM, "args": "--task x"}), "must be a list of strings"),
     (
@@ -383,6 +385,27 @@ def test_an_on_crash_node_is_restarted_after_a_signal_but_not_after_its_own_exit
     assert log.count("restarting sim in") == 1
     assert "sim exited with code 2" in log
     assert "sim is not restarted (restart: on-crash)" in log
+
+
+def test_a_node_that_always_crashes_is_left_ended_after_its_max_restarts(
+    launcher: Launcher,
+) -> None:
+    crash = "import os, signal; os.kill(os.getpid(), signal.SIGKILL)"
+    launch = launcher.start(
+        doc(
+            {
+                "name": "sim",
+                "command": ["python", "-c", crash],
+                "restart": "on-crash",
+                "max_restarts": 2,
+            },
+            backoff={"initial": 0.1},
+        )
+    )
+    assert launch.process.wait(timeout=60) == 1
+    log = launch.stderr()
+    assert log.count("sim exited with signal SIGKILL") == 3  # the first run and 2 restarts
+    assert "sim is not restarted (it was restarted 2 times: max_restarts 2)" in log
 
 
 def test_the_launcher_exits_once_every_node_has_ended(launcher: Launcher) -> None:

@@ -9,6 +9,7 @@ A launch file (YAML) names the nodes::
         kind: taskmanager             # a `cobench node` kind ...
         args: [--task, construction]
         restart: on-failure           # on-failure (default) | on-crash | always | never
+        max_restarts: 10              # optional: then left ended (default: no limit)
       - name: logger
         command: [python, -c, "..."]  # ... or any command (cobench / python: this one's)
         env: {LOG_LEVEL: debug}
@@ -75,7 +76,7 @@ NODE_MODULE = "cobench.runtime.nodes.commands"
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 _TOP_KEYS = ("nodes", "endpoint", "token", "stop_timeout", "backoff")
-_NODE_KEYS = ("name", "kind", "command", "args", "restart", "env")
+_NODE_KEYS = ("name", "kind", "command", "args", "restart", "max_restarts", "env")
 _BACKOFF_KEYS = ("initial", "maximum", "reset_after", "report_after")
 
 
@@ -142,6 +143,8 @@ class NodeSpec:
         restart: when it is started again.
         env: variables added to the launcher's environment.
         kind: the ``cobench node`` kind, or None for a plain command.
+        max_restarts: restarts after which it is left ended (None: no limit), so a node
+            that dies the same way every time does not hold its launch open for ever.
     """
 
     name: str
@@ -149,6 +152,7 @@ class NodeSpec:
     restart: Restart = Restart.ON_FAILURE
     env: Mapping[str, str] = field(default_factory=dict)
     kind: str | None = None
+    max_restarts: int | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,6 +302,14 @@ def _node(raw: Any, index: int, source: str, endpoint: str) -> NodeSpec:
         raise LaunchError(
             f"{where}: 'restart' must be one of {[r.value for r in Restart]}, got {restart_raw!r}"
         ) from None
+    max_restarts = raw.get("max_restarts")
+    if max_restarts is not None and (
+        isinstance(max_restarts, bool) or not isinstance(max_restarts, int) or max_restarts < 0
+    ):
+        raise LaunchError(
+            f"{where}: 'max_restarts' must be a whole number >= 0 (or left out: no limit), "
+            f"got {max_restarts!r}"
+        )
     env_raw = raw.get("env", {})
     if not isinstance(env_raw, dict):
         raise LaunchError(f"{where}: 'env' must be a mapping of names to values")
@@ -317,10 +329,12 @@ def _node(raw: Any, index: int, source: str, endpoint: str) -> NodeSpec:
         command = _strings(raw["command"], f"{where}: 'command'")
         if not command:
             raise LaunchError(f"{where}: 'command' must not be empty")
-        return NodeSpec(name, resolve_command(command, where), restart, env)
+        argv = resolve_command(command, where)
+        return NodeSpec(name, argv, restart, env, max_restarts=max_restarts)
     kind = raw["kind"]
     args = _strings(raw.get("args", []), f"{where}: 'args'")
-    return NodeSpec(name, kind_command(kind, args, endpoint, where), restart, env, str(kind))
+    argv = kind_command(kind, args, endpoint, where)
+    return NodeSpec(name, argv, restart, env, str(kind), max_restarts)
 
 
 def resolve_command(command: Sequence[str], where: str = "command") -> tuple[str, ...]:
@@ -623,6 +637,12 @@ class Supervisor:
         if not restart:
             why = "it exited cleanly" if code == 0 else f"restart: {spec.restart.value}"
             self.log(f"{spec.name} is not restarted ({why})")
+            return
+        if spec.max_restarts is not None and child.restarts >= spec.max_restarts:
+            self.log(
+                f"{spec.name} is not restarted (it was restarted {child.restarts} times: "
+                f"max_restarts {spec.max_restarts})"
+            )
             return
         backoff = self.spec.backoff
         if started and up >= backoff.reset_after:

@@ -33,7 +33,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import IO, Any
 
@@ -56,6 +56,7 @@ from cobench.runtime.distributed import (
     ExecutiveHost,
     ForceFeed,
     JournalBus,
+    JournalDivergenceError,
     PatientTaskTree,
     RemoteArm,
     RemoteExecutive,
@@ -72,6 +73,8 @@ from cobench.runtime.nodes.messages import (
 )
 from cobench.runtime.recording.topics import DEFAULT_RECORD_TOPICS, RECORDER_STATUS
 from cobench.runtime.tasktree.client import TaskTreeClient
+from cobench.runtime.tasktree.manager import ADJUST, GET
+from cobench.runtime.tasktree.messages import AdjustReply, GetReply
 from cobench.sim import layout
 from cobench.sim.predicates import WorldState
 from cobench.sim.workbench import Workbench
@@ -82,6 +85,10 @@ HUMAN = "human"
 
 STARTUP = 60.0
 """Seconds the simulator waits for the other nodes to come up."""
+
+SIM_RESTARTS = 3
+"""Crashes of the sim node a distributed run comes back from; one more ends it (a crash that
+comes back every time, in the replay, would otherwise hold the run open for ever)."""
 
 
 # -- the scenario's configuration on a command line --------------------------------------------
@@ -216,7 +223,8 @@ class DecisionPublisher:
     then ``cobench replay`` make the distributed run's decisions again.
 
     The samples come from ``/hand/position``; before publishing, it waits (up to
-    ``timeout``) for the tick's newest sample, which the simulator published before the tick.
+    ``timeout``) for the tick's newest sample, which the simulator published before the tick
+    (unless it is a restarted executive and the sample went out before it listened).
     """
 
     def __init__(self, bus: Bus, host: ExecutiveHost, params: Any, *, timeout: float = 3.0) -> None:
@@ -261,11 +269,22 @@ class DecisionPublisher:
         if observation.force is zero_force:
             force = dict(ZERO_FORCE_RECORD)
         else:
-            request = self.host.request
+            request, first = self.host.request, self.host.first
             wanted = None if request is None else request.sample_t
+            missed = (  # a restarted executive: that sample went out before it listened
+                first is not None
+                and first.seq > 1
+                and first.sample_t is not None
+                and wanted is not None
+                and wanted <= first.sample_t
+            )
             with self._arrived:
                 self._arrived.wait_for(
-                    lambda: wanted is None or (self._newest is not None and self._newest >= wanted),
+                    lambda: (
+                        wanted is None
+                        or (self._newest is not None and self._newest >= wanted)
+                        or (missed and self._newest is None)
+                    ),
                     self.timeout,
                 )
                 force = self.windows.force_record(observation.t, exclude=(observation.agent,))
@@ -334,6 +353,25 @@ class SimRun:
         if self.recorder and not resumed:
             self._answered(RECORDER_STATUS, "no recorder (cobench record)", deadline)
 
+    def _same_manager(self, journal: JournalBus) -> None:
+        """Resuming: the manager must have the tree the journal saw (not a fresh one);
+        ``RuntimeError`` if it is behind the last version the journal was answered."""
+        adjusted = (decode(answer, AdjustReply) for answer in journal.answers(ADJUST))
+        read = (decode(answer, GetReply) for answer in journal.answers(GET))
+        versions = [reply.version for reply in adjusted if reply.ok]
+        versions += [int(reply.snapshot["version"]) for reply in read if reply.ok]
+        if not versions:
+            return
+        tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
+        version = int(tree.snapshot()["version"])
+        if version < max(versions):
+            raise RuntimeError(
+                f"the task tree manager's tree is at version {version}, but this episode's "
+                f"journal ({journal.path}) saw it at version {max(versions)}: it is not the "
+                "manager the episode ran with (a new --db?); give a new --journal for a new "
+                "episode"
+            )
+
     def _fresh_tree(self) -> None:
         tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
         version = int(tree.snapshot()["version"])
@@ -382,14 +420,20 @@ class SimRun:
         finally:
             subscription.close()
 
-    def run(self) -> ScenarioResult:
-        """Wait for the nodes, play the episode (or resume it from the journal), keep and
-        return its result."""
+    def run(self, keep: Callable[[ScenarioResult], None] | None = None) -> ScenarioResult:
+        """Wait for the nodes, play the episode (or resume it from the journal) and return
+        its result, given to ``keep`` first (the sim node writes it): only then is the
+        journal marked ended, so a simulator killed before it was kept plays it again."""
         journal = None
         if self.journal is not None:
             journal = JournalBus(self.bus, self.journal, _summary(self.config))
         try:
-            return self._play(journal)
+            result = self._play(journal)
+            if keep is not None:
+                keep(result)
+            if journal is not None and not self._stop.is_set():
+                journal.end()
+            return result
         finally:
             if journal is not None:
                 journal.close()
@@ -397,6 +441,8 @@ class SimRun:
     def _play(self, journal: JournalBus | None) -> ScenarioResult:
         resumed = journal is not None and journal.resumed
         self.wait_for_nodes(resumed=resumed)
+        if journal is not None and resumed:
+            self._same_manager(journal)
         bus: Bus = self.bus if journal is None else journal
         if journal is not None and resumed:
             print(
@@ -450,6 +496,11 @@ class SimRun:
             episode.on_sample = publish_sample
             while not self._stop.is_set() and episode.step():
                 pass
+            if journal is not None and journal.replaying and not self._stop.is_set():
+                raise JournalDivergenceError(
+                    f"the episode ended with answers of {journal.path} left over: this "
+                    "simulator did not replay the episode it journaled"
+                )
             self.result = episode.result()
             return self.result
         finally:
@@ -493,11 +544,13 @@ def run_sim_node(args: argparse.Namespace) -> int:
         holder["run"] = run
         done = threading.Event()
 
+        def keep(result: ScenarioResult) -> None:
+            if args.result is not None:
+                _write_atomically(args.result, json.dumps(result.to_dict()))
+
         def play() -> None:
             try:
-                result = run.run()
-                if args.result is not None:
-                    _write_atomically(args.result, json.dumps(result.to_dict()))
+                result = run.run(keep)
                 verdict = "completed" if result.completed else "did not complete"
                 print(f"sim: episode {verdict} at {result.sim_time:.2f} s", flush=True)
             except Exception as error:
@@ -562,8 +615,14 @@ def run_distributed(
         database = Path(folder) / f"{TASK}.taskdb"
         result_path = Path(folder) / "result.json"
 
-        def node(name: str, args: list[str], restart: Restart = Restart.ON_FAILURE) -> NodeSpec:
-            return NodeSpec(name, kind_command(name, args, endpoint), restart, kind=name)
+        def node(
+            name: str,
+            args: list[str],
+            restart: Restart = Restart.ON_FAILURE,
+            max_restarts: int | None = None,
+        ) -> NodeSpec:
+            argv = kind_command(name, args, endpoint)
+            return NodeSpec(name, argv, restart, kind=name, max_restarts=max_restarts)
 
         nodes = [node("taskmanager", ["--db", str(database), "--task", TASK])]
         if config.policy is not Policy.RANDOM:
@@ -575,7 +634,7 @@ def run_distributed(
         if record is not None:
             nodes.append(_recorder(record, endpoint))
             sim_args.append("--wait-for-recorder")
-        nodes.append(node("sim", sim_args, Restart.ON_CRASH))
+        nodes.append(node("sim", sim_args, Restart.ON_CRASH, SIM_RESTARTS))
         spec = LaunchSpec(tuple(nodes), endpoint=endpoint, source="cobench run --distributed")
         supervisor = Supervisor(spec, out=stream, err=stream, finish_with="sim")
         with stop_on_signals(also=supervisor.stop):
@@ -587,6 +646,13 @@ def run_distributed(
             )
         result: dict[str, Any] = json.loads(result_path.read_text())
     result["processes"] = supervisor.processes()
+    recorder = [p for p in result["processes"] if p["name"] == "recorder"]
+    if recorder and (recorder[0]["exit"] != 0 or recorder[0]["restarts"]):
+        raise RuntimeError(
+            f"the recorder did not record the whole episode (it ended with exit "
+            f"{recorder[0]['exit']} before the simulator; its log lines above start with "
+            f"[recorder]): {record} is incomplete"
+        )
     return result
 
 

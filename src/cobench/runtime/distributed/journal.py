@@ -6,15 +6,18 @@ the task tree manager's replies): the same seed and the same answers make the sa
 the bit. :class:`JournalBus` wraps the node's bus and appends each answer to a file as it
 comes. Opened on a journal that already has answers (the node was restarted), it first
 *replays*: the episode runs again from its start at full speed, each call answered from the
-journal (and checked to be the very request the journal answered), nothing published (the
-other nodes saw it all the first time). When the journal runs out the bus goes live, at the
-state the dead simulator had reached; a call whose answer was lost with the process is simply
-asked again, which the executive (same ``seq``) and the manager (same request id: see
-:meth:`JournalBus.request_ids`) answer as before.
+journal (and checked to be the very request the journal answered), and none of the messages
+the dead simulator had published is published again (the journal counts them). When the
+journal runs out the bus goes live, at the state the dead simulator had reached; a call whose
+answer was lost with the process is simply asked again, which the executive (same ``seq``)
+and the manager (same request id: see :meth:`JournalBus.request_ids`) answer as before. A
+message sent just before the kill, not yet counted, is sent again: once, with its own stamp.
 
 One JSON object per line: a header (``format``, the episode, a nonce), then one entry per
-answered call (``service``, the request's digest, the reply in base64). A line cut short by the
-kill is dropped. A journal of another episode is refused, so a new run never replays an old one.
+answered call (``service``, the request's digest, the reply in base64), ``{"published": n}``
+after each message sent, and ``{"ended": true}`` once the episode is over (:meth:`JournalBus.end`).
+A line cut short by the kill is dropped. A journal of another episode, or of one that ended,
+is refused, so a new run never replays an old one.
 """
 
 from __future__ import annotations
@@ -70,23 +73,47 @@ class Entry:
             "request": self.request,
             "reply": base64.b64encode(self.reply).decode("ascii"),
         }
-        return json.dumps(record, separators=(",", ":")).encode() + b"\n"
+        return _line(record)
 
     @classmethod
     def from_record(cls, record: Any) -> Entry:
         """An entry from its decoded line; ``ValueError`` if it is not one."""
         if not isinstance(record, dict) or set(record) != {"service", "request", "reply"}:
             raise ValueError(f"expected an object with service, request, reply, got {record!r}")
-        return cls(
-            str(record["service"]),
-            str(record["request"]),
-            base64.b64decode(record["reply"], validate=True),
-        )
+        fields = (record["service"], record["request"], record["reply"])
+        if not all(isinstance(field, str) for field in fields):
+            raise ValueError(f"service, request and reply must be strings, got {record!r}")
+        try:
+            reply = base64.b64decode(record["reply"], validate=True)
+        except ValueError as error:  # binascii.Error is one
+            raise ValueError(f"reply is not base64: {error}") from None
+        return cls(record["service"], record["request"], reply)
 
 
-def _read(path: Path) -> tuple[dict[str, Any], list[Entry], int] | None:
-    """The journal's header, entries and the length of its complete lines; None if it is
-    missing or empty. ``JournalError`` if a complete line is not a journal line."""
+def _line(record: Mapping[str, Any]) -> bytes:
+    return json.dumps(record, separators=(",", ":")).encode() + b"\n"
+
+
+@dataclass(frozen=True)
+class _Journal:
+    """What a journal file holds."""
+
+    header: dict[str, Any]
+    entries: list[Entry]
+    published: int
+    """Messages the simulator had published (the last count written)."""
+    ended: bool
+    complete: int
+    """Bytes of complete lines."""
+
+
+def _record(line: bytes) -> Any:
+    return json.loads(line)
+
+
+def _read(path: Path) -> _Journal | None:
+    """What the journal at ``path`` holds; None if it is missing or empty. ``JournalError`` if
+    a complete line is not a journal line."""
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -96,29 +123,45 @@ def _read(path: Path) -> tuple[dict[str, Any], list[Entry], int] | None:
     if not lines:
         return None
     try:
-        header = json.loads(lines[0])
+        header = _record(lines[0])
     except ValueError as error:
         raise JournalError(f"{path}: line 1 is not a journal header: {error}") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise JournalError(f"{path}: not a {FORMAT} file (its first line is {lines[0][:80]!r})")
-    entries = []
+    nonce = header.get("nonce")
+    if not isinstance(nonce, str) or not nonce:
+        raise JournalError(f"{path}: the header has no nonce (request ids are made from it)")
+    entries: list[Entry] = []
+    published, ended = 0, False
     for number, line in enumerate(lines[1:], start=2):
         try:
-            entries.append(Entry.from_record(json.loads(line)))
+            record = _record(line)
+            if isinstance(record, dict) and set(record) == {"published"}:
+                count = record["published"]
+                if isinstance(count, bool) or not isinstance(count, int) or count < published:
+                    raise ValueError(f"a count of messages must grow, got {count!r}")
+                published = count
+            elif record == {"ended": True}:
+                ended = True
+            else:
+                entries.append(Entry.from_record(record))
         except ValueError as error:
             raise JournalError(f"{path}: line {number} is not a journal entry: {error}") from None
-    return header, entries, complete
+    return _Journal(header, entries, published, ended, complete)
 
 
 class JournalBus:
     """A :class:`~cobench.runtime.bus.Bus` that journals the answers to its calls and, on a
     journal with answers already, replays them first (see the module doc).
 
+    One thread calls and publishes (the simulator's episode): replayed answers are handed
+    out in the order the calls come.
+
     Args:
         bus: the node's bus (not closed by :meth:`close`).
         path: the journal file; created if missing.
-        episode: what the journal is of (JSON): a journal of another episode is refused
-            with ``JournalError``.
+        episode: what the journal is of (JSON): a journal of another episode, or of one that
+            has ended (:meth:`end`), is refused with ``JournalError``.
     """
 
     def __init__(self, bus: Bus, path: Path, episode: Mapping[str, Any]) -> None:
@@ -127,24 +170,33 @@ class JournalBus:
         self.episode = json.loads(json.dumps(dict(episode)))
         found = _read(path)
         self._pending: deque[Entry] = deque()
+        self._published = 0
         if found is None:
             self.nonce = uuid.uuid4().hex
             header = {"format": FORMAT, "episode": self.episode, "nonce": self.nonce}
-            path.write_bytes(json.dumps(header, separators=(",", ":")).encode() + b"\n")
+            path.write_bytes(_line(header))
         else:
-            header, entries, complete = found
-            if header.get("episode") != self.episode:
+            if found.header.get("episode") != self.episode:
                 raise JournalError(
-                    f"{path} is the journal of episode {header.get('episode')}, not of this "
-                    f"one ({self.episode}): give a new journal path for a new episode"
+                    f"{path} is the journal of episode {found.header.get('episode')}, not of "
+                    f"this one ({self.episode}): give a new journal path for a new episode"
                 )
-            self.nonce = str(header.get("nonce", ""))
-            self._pending.extend(entries)
-            os.truncate(path, complete)
+            if found.ended:
+                raise JournalError(
+                    f"{path} is the journal of an episode that has ended: give a new journal "
+                    "path for a new episode"
+                )
+            self.nonce = str(found.header["nonce"])
+            self._pending.extend(found.entries)
+            self._published = found.published
+            os.truncate(path, found.complete)
         self.replayed = len(self._pending)
         """Calls the journal had answered when it was opened (0: a fresh start)."""
+        self.to_suppress = self._published
+        """Messages the dead simulator had published, not to be published again."""
         self.suppressed = 0
         """Messages not published because they were replayed."""
+        self._answers = list(self._pending)
         self._lock = threading.Lock()
         self._file = path.open("ab")
         self._ids = itertools.count(1)
@@ -156,8 +208,13 @@ class JournalBus:
 
     @property
     def replaying(self) -> bool:
-        """Whether calls are still answered from the journal."""
-        return bool(self._pending)
+        """Whether calls are still answered, or messages held back, from the journal."""
+        with self._lock:
+            return bool(self._pending) or self.suppressed < self.to_suppress
+
+    def answers(self, service: str) -> list[bytes]:
+        """The journal's answers to ``service`` when it was opened, in order."""
+        return [entry.reply for entry in self._answers if entry.service == service]
 
     def request_ids(self) -> Callable[[], str]:
         """Request ids for the task tree that are the same in a replay: ``<nonce>-<n>``, the
@@ -165,11 +222,15 @@ class JournalBus:
         return lambda: f"{self.nonce}-{next(self._ids)}"
 
     def publish(self, topic: str, payload: bytes, *, lossy: bool = False) -> None:
-        """Publish, unless replaying (the message went out the first time)."""
-        if self._pending:
-            self.suppressed += 1
-            return
+        """Publish, unless the dead simulator had published it already (replaying)."""
+        with self._lock:
+            if self.suppressed < self.to_suppress:
+                self.suppressed += 1
+                return
         self.bus.publish(topic, payload, lossy=lossy)
+        with self._lock:  # counted once sent: a kill before the count sends it again, at most
+            self._published += 1
+            self._write(_line({"published": self._published}))
 
     def subscribe(self, topic: str, callback: Callable[[bytes], None]) -> Subscription:
         """The inner bus's subscription."""
@@ -199,9 +260,17 @@ class JournalBus:
                 return entry.reply
         reply = self.bus.call(service, request, timeout)
         with self._lock:
-            self._file.write(Entry(service, digest, reply).to_line())
-            self._file.flush()  # in the OS's hands: a kill -9 of this process keeps it
+            self._write(Entry(service, digest, reply).to_line())
         return reply
+
+    def end(self) -> None:
+        """Mark the episode ended: the journal is not replayed again (see ``episode``)."""
+        with self._lock:
+            self._write(_line({"ended": True}))
+
+    def _write(self, line: bytes) -> None:
+        self._file.write(line)
+        self._file.flush()  # in the OS's hands: a kill -9 of this process keeps it
 
     def close(self) -> None:
         """Close the journal file (the inner bus stays open)."""

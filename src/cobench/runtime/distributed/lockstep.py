@@ -268,6 +268,8 @@ class ExecutiveHost:
         self.ticks = 0
         self.request: TickRequest | None = None
         """The tick being made (or the last one)."""
+        self.first: TickRequest | None = None
+        """The first tick this host made (``seq`` above 1: it took over an episode)."""
         self._last: tuple[int, bytes] | None = None
         self._reconciled = False
         self._queue: queue.Queue[tuple[bytes, Reply] | None] = queue.Queue()
@@ -332,6 +334,8 @@ class ExecutiveHost:
         self.world.clear()
         self.world.update(request.world)
         self.request = request
+        if self.first is None:
+            self.first = request
         if not self._reconciled:
             self._reconcile()
         force = zero_force if self.force is None else self.force(request.t, request.sample_t)
