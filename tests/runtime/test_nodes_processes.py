@@ -11,18 +11,16 @@ import json
 import math
 import signal
 import statistics
-import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from prochelpers import free_port, loopback, wait_for
+from prochelpers import Proc, Procs, free_port, loopback, wait_for
 
 from cobench.runtime.bus import Bus, ServiceUnavailableError
 from cobench.runtime.codec import encode
@@ -35,54 +33,8 @@ NODE = [sys.executable, "-m", "cobench.runtime.nodes.commands"]
 KINDS = ("taskmanager", "social-force", "hand-tracker", "gateway", "planner")
 
 
-@dataclass
-class Proc:
-    """A node process with its output in files."""
-
-    process: subprocess.Popen[bytes]
-    out: Path
-    err: Path
-
-    def text(self) -> str:
-        return self.out.read_text(errors="replace")
-
-    def errors(self) -> str:
-        return self.err.read_text(errors="replace")
-
-    def wait_ready(self, marker: str = "ready", deadline: float = 30.0) -> Proc:
-        end = time.monotonic() + deadline
-        while marker not in self.text():
-            if self.process.poll() is not None:
-                pytest.fail(
-                    f"{self.process.args} exited {self.process.returncode}: {self.errors()}"
-                )
-            if time.monotonic() > end:
-                pytest.fail(f"not ready in {deadline} s: {self.errors()}")
-            time.sleep(0.02)
-        return self
-
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 15.0) -> int:
-        if self.process.poll() is None:
-            self.process.send_signal(sig)
-        return self.process.wait(timeout=timeout)
-
-
-class Procs:
-    """Every child process of a test, killed and reaped at teardown."""
-
-    def __init__(self, root: Path) -> None:
-        self.root = root
-        self.children: list[subprocess.Popen[bytes]] = []
-
-    def spawn(self, argv: Sequence[str]) -> Proc:
-        k = len(self.children) + 1
-        out, err = self.root / f"proc{k}.out", self.root / f"proc{k}.err"
-        with out.open("wb") as out_file, err.open("wb") as err_file:
-            process = subprocess.Popen(
-                list(argv), stdin=subprocess.DEVNULL, stdout=out_file, stderr=err_file
-            )
-        self.children.append(process)
-        return Proc(process, out, err)
+class NodeProcs(Procs):
+    """Child processes, with ``cobench node`` kinds and a ready task manager."""
 
     def node(self, kind: str, *args: str) -> Proc:
         return self.spawn([*NODE, kind, *args])
@@ -93,16 +45,10 @@ class Procs:
         proc = self.node("taskmanager", "--db", str(db), "--listen", endpoint, *args)
         return proc.wait_ready("task tree manager:"), endpoint
 
-    def cleanup(self) -> None:
-        for process in self.children:
-            if process.poll() is None:
-                process.kill()
-            process.wait(timeout=10)
-
 
 @pytest.fixture
-def procs(tmp_path: Path) -> Iterator[Procs]:
-    processes = Procs(tmp_path)
+def procs(tmp_path: Path) -> Iterator[NodeProcs]:
+    processes = NodeProcs(tmp_path)
     try:
         yield processes
     finally:
@@ -154,7 +100,7 @@ EXTRA = {"hand-tracker": ["--sim"], "taskmanager": [], "gateway": [], "planner":
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_node_asked_to_listen_beyond_loopback_without_a_token_refuses_to_start(
-    procs: Procs, kind: str
+    procs: NodeProcs, kind: str
 ) -> None:
     start = time.monotonic()
     proc = procs.node(kind, *EXTRA.get(kind, []), "--listen", f"tcp/0.0.0.0:{free_port()}")
@@ -166,7 +112,7 @@ def test_a_node_asked_to_listen_beyond_loopback_without_a_token_refuses_to_start
     assert time.monotonic() - start < 20
 
 
-def test_the_gateway_refuses_a_websocket_beyond_loopback_without_a_token(procs: Procs) -> None:
+def test_the_gateway_refuses_a_websocket_beyond_loopback_without_a_token(procs: NodeProcs) -> None:
     proc = procs.node(
         "gateway", "--host", "0.0.0.0", "--port", str(free_port()), "--listen", loopback()
     )
@@ -175,7 +121,7 @@ def test_the_gateway_refuses_a_websocket_beyond_loopback_without_a_token(procs: 
     assert "ready" not in proc.text()
 
 
-def test_a_malformed_token_is_refused(procs: Procs) -> None:
+def test_a_malformed_token_is_refused(procs: NodeProcs) -> None:
     proc = procs.node("planner", "--listen", loopback(), "--token", "short")
     assert proc.process.wait(timeout=20) == 2
     assert "--token" in proc.errors()
@@ -183,7 +129,7 @@ def test_a_malformed_token_is_refused(procs: Procs) -> None:
 
 @pytest.mark.slow
 def test_with_a_token_clients_without_it_cannot_reach_the_manager(
-    procs: Procs, tmp_path: Path
+    procs: NodeProcs, tmp_path: Path
 ) -> None:
     port = free_port()
     manager = procs.node(
@@ -221,7 +167,7 @@ def test_with_a_token_clients_without_it_cannot_reach_the_manager(
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 @pytest.mark.parametrize("kind", ["taskmanager", "social-force", "gateway", "planner"])
 def test_sigterm_and_sigint_stop_a_node_cleanly(
-    procs: Procs, tmp_path: Path, kind: str, sig: int
+    procs: NodeProcs, tmp_path: Path, kind: str, sig: int
 ) -> None:
     args = ["--listen", loopback()]
     if kind == "taskmanager":
@@ -243,7 +189,7 @@ def _glove_path(frames: int) -> list[tuple[float, float, float]]:
 
 @pytest.mark.slow
 def test_hand_tracker_plays_an_mcap_recording_and_exits_at_its_end(
-    procs: Procs, tmp_path: Path
+    procs: NodeProcs, tmp_path: Path
 ) -> None:
     from cobench.perception import FakeCloudSource
     from cobench.perception.mcap_source import write_pointclouds
@@ -274,7 +220,7 @@ def test_hand_tracker_plays_an_mcap_recording_and_exits_at_its_end(
 
 
 @pytest.mark.slow
-def test_hand_tracker_on_the_simulated_kinect_publishes_the_hand(procs: Procs) -> None:
+def test_hand_tracker_on_the_simulated_kinect_publishes_the_hand(procs: NodeProcs) -> None:
     endpoint = loopback()
     with ZenohBus(ZenohOptions(listen=(endpoint,))) as bus:
         inbox = Inbox(bus, "/hand/position")
@@ -287,7 +233,7 @@ def test_hand_tracker_on_the_simulated_kinect_publishes_the_hand(procs: Procs) -
     assert all(abs(m["point"]["x"]) < 0.9 and abs(m["point"]["y"]) < 0.4 for m in messages)
 
 
-def test_social_force_node_turns_hand_samples_into_the_force(procs: Procs) -> None:
+def test_social_force_node_turns_hand_samples_into_the_force(procs: NodeProcs) -> None:
     endpoint = loopback()
     with ZenohBus(ZenohOptions(listen=(endpoint,))) as bus:
         forces = Inbox(bus, "/social_force/human")
@@ -308,7 +254,7 @@ def test_social_force_node_turns_hand_samples_into_the_force(procs: Procs) -> No
 
 @pytest.mark.slow
 def test_gateway_node_bridges_rosbridge_clients_to_the_manager(
-    procs: Procs, tmp_path: Path
+    procs: NodeProcs, tmp_path: Path
 ) -> None:
     from websockets.exceptions import InvalidStatus
     from websockets.sync.client import connect
@@ -356,7 +302,7 @@ def _locate_blue_goal() -> tuple[float, float]:
 
 @pytest.mark.slow
 def test_the_planner_decides_after_each_hand_sample_and_aborts_for_an_intrusion(
-    procs: Procs, tmp_path: Path
+    procs: NodeProcs, tmp_path: Path
 ) -> None:
     _, endpoint = procs.manager(tmp_path / "plan.db")
     with _held_locate_blue(endpoint) as client:
@@ -398,7 +344,7 @@ def _last_t(inbox: Inbox) -> float:
 
 
 @pytest.mark.slow
-def test_a_hand_dropout_is_reported_stale_within_200_ms(procs: Procs, tmp_path: Path) -> None:
+def test_a_hand_dropout_is_reported_stale_within_200_ms(procs: NodeProcs, tmp_path: Path) -> None:
     _, endpoint = procs.manager(tmp_path / "stale.db")
     with _held_locate_blue(endpoint) as client:
         procs.node("planner", "--role", "join_bases", "--connect", endpoint).wait_ready()
@@ -475,7 +421,7 @@ def p99(values: list[float]) -> float:
 
 @pytest.mark.slow
 def test_a_10x_hand_flood_keeps_task_tree_requests_under_50_ms_at_p99(
-    procs: Procs, tmp_path: Path
+    procs: NodeProcs, tmp_path: Path
 ) -> None:
     _, endpoint = procs.manager(tmp_path / "flood.db")
     with _held_locate_blue(endpoint) as client:

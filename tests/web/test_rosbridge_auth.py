@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 import roslibpy
-from prochelpers import cobench, free_port, loopback, wait_for
+from prochelpers import Proc, Procs, cobench, free_port, loopback
 from websockets.sync.client import connect
 
 from cobench.runtime import InProcessBus
@@ -168,32 +166,6 @@ def test_a_gateway_refuses_a_malformed_key(bus: InProcessBus) -> None:
 # -- cobench node gateway --agent-key, as a process -------------------------------------------
 
 
-@dataclass
-class Proc:
-    """A cobench process with its output in files."""
-
-    process: subprocess.Popen[bytes]
-    out: Path
-    err: Path
-
-    def text(self) -> str:
-        return self.out.read_text(errors="replace")
-
-    def errors(self) -> str:
-        return self.err.read_text(errors="replace")
-
-    def wait_ready(self, marker: str) -> Proc:
-        def ready() -> bool:
-            if self.process.poll() is not None:
-                pytest.fail(
-                    f"{self.process.args} exited {self.process.returncode}: {self.errors()}"
-                )
-            return marker in self.text()
-
-        wait_for(ready, 30.0, f"{marker!r} from {self.process.args}")
-        return self
-
-
 Spawn = Callable[..., Proc]
 NO_SECRETS = ("COBENCH_TOKEN", "COBENCH_AGENT_KEY", "COBENCH_AUTH_SECRET", "COBENCH_GATEWAY_KEYS")
 
@@ -202,30 +174,16 @@ NO_SECRETS = ("COBENCH_TOKEN", "COBENCH_AGENT_KEY", "COBENCH_AUTH_SECRET", "COBE
 def spawn(tmp_path: Path) -> Iterator[Spawn]:
     """Starts ``cobench ARGS`` (without the cobench secrets in its environment, plus ``env``);
     every process is killed and reaped at teardown."""
-    children: list[subprocess.Popen[bytes]] = []
+    procs = Procs(tmp_path)
 
     def start(*args: str, **env: str) -> Proc:
-        k = len(children) + 1
-        out, err = tmp_path / f"proc{k}.out", tmp_path / f"proc{k}.err"
         environment = {n: v for n, v in os.environ.items() if n not in NO_SECRETS} | env
-        with out.open("wb") as out_file, err.open("wb") as err_file:
-            process = subprocess.Popen(
-                cobench(*args),
-                stdin=subprocess.DEVNULL,
-                stdout=out_file,
-                stderr=err_file,
-                env=environment,
-            )
-        children.append(process)
-        return Proc(process, out, err)
+        return procs.spawn(cobench(*args), environment)
 
     try:
         yield start
     finally:
-        for process in children:
-            if process.poll() is None:
-                process.kill()
-            process.wait(timeout=10)
+        procs.cleanup()
 
 
 def call_service(ws: Any, service: str, args: dict[str, Any], rid: str) -> dict[str, Any]:
