@@ -31,7 +31,8 @@ def parts(tmp_path: Path) -> Iterator[Any]:
 
     def new_manager() -> None:
         """A manager with a fresh tree (its own new file) in place of the running one."""
-        for manager, store in managers:
+        if managers:
+            manager, store = managers[-1]
             manager.stop()
             store.close()
         store = TaskStore(tmp_path / f"tree-{len(managers)}.taskdb")
@@ -79,32 +80,6 @@ def test_lockstep_student_and_instructor_episodes_are_the_embedded_ones(
     _same(ScenarioConfig(scenario, seed=1), start)
 
 
-def test_a_simulator_started_again_on_its_journal_goes_on_with_the_same_episode(
-    parts: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
-
-    bus, start, _ = parts
-    config = ScenarioConfig("fig5", seed=0)
-    journal = tmp_path / "sim.journal"
-    first = start(config, journal)
-
-    def die_at_five_seconds(payload: bytes) -> None:
-        if decode_clock(payload) >= 5.0:
-            first.stop()  # its world is gone with it: only the journal is left
-
-    dying = bus.subscribe(CLOCK_TOPIC, die_at_five_seconds)
-    first.run()
-    dying.close()
-    ticks: list[float] = []
-    bus.subscribe(CLOCK_TOPIC, lambda payload: ticks.append(decode_clock(payload)))
-    resumed = SimRun(bus, config, startup=10.0, journal=journal).run().to_dict()
-    assert json.dumps(resumed) == json.dumps(run_scenario(config).to_dict())
-    # The second simulator replayed the first one's ticks without sending them again.
-    assert ticks[0] == pytest.approx(5.01)
-    assert "replayed the episode to t=5.01 s; live again" in capsys.readouterr().out
-
-
 def _die_at(run: SimRun, bus: InProcessBus, t: float) -> None:
     """Play ``run`` until sim time ``t``, then stop it: it leaves only its journal."""
     from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
@@ -116,6 +91,24 @@ def _die_at(run: SimRun, bus: InProcessBus, t: float) -> None:
     subscription = bus.subscribe(CLOCK_TOPIC, stop_at)
     run.run()
     subscription.close()
+
+
+def test_a_simulator_started_again_on_its_journal_goes_on_with_the_same_episode(
+    parts: Any, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
+
+    bus, start, _ = parts
+    config = ScenarioConfig("fig5", seed=0)
+    journal = tmp_path / "sim.journal"
+    _die_at(start(config, journal), bus, 5.0)
+    ticks: list[float] = []
+    bus.subscribe(CLOCK_TOPIC, lambda payload: ticks.append(decode_clock(payload)))
+    resumed = SimRun(bus, config, startup=10.0, journal=journal).run().to_dict()
+    assert json.dumps(resumed) == json.dumps(run_scenario(config).to_dict())
+    # The second simulator replayed the first one's ticks without sending them again.
+    assert ticks[0] == pytest.approx(5.01)
+    assert "replayed the episode to t=5.01 s; live again" in capsys.readouterr().out
 
 
 def test_a_journal_is_not_replayed_against_a_fresh_manager(parts: Any, tmp_path: Path) -> None:

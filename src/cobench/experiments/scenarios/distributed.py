@@ -49,6 +49,7 @@ from cobench.experiments.scenarios.runner import (
     robot_executive,
     social_force_params,
 )
+from cobench.planning import Decision, Observation
 from cobench.runtime.bus import Bus, ServiceUnavailableError
 from cobench.runtime.clock import CLOCK_TOPIC, clock_message
 from cobench.runtime.codec import MessageError, decode, encode
@@ -69,8 +70,11 @@ from cobench.runtime.nodes.messages import (
     Point,
     SocialForceMessage,
     Time,
+    decode_hand_position,
     social_force_topic,
 )
+from cobench.runtime.recording.observation import HandWindows, publish_decision
+from cobench.runtime.recording.publisher import force_record
 from cobench.runtime.recording.topics import DEFAULT_RECORD_TOPICS, RECORDER_STATUS
 from cobench.runtime.tasktree.client import TaskTreeClient
 from cobench.runtime.tasktree.manager import ADJUST, GET
@@ -228,30 +232,12 @@ class DecisionPublisher:
     """
 
     def __init__(self, bus: Bus, host: ExecutiveHost, params: Any, *, timeout: float = 3.0) -> None:
-        from cobench.runtime.nodes.messages import decode_hand_position
-        from cobench.runtime.recording.observation import HandWindows
-
         self.bus = bus
         self.host = host
         self.timeout = timeout
         self.windows = HandWindows(params)
-        self._newest: float | None = None
         self._arrived = threading.Condition()
-        self._decode = decode_hand_position
-
-        def on_hand(payload: bytes) -> None:
-            try:
-                hand = self._decode(payload)
-            except MessageError:
-                return
-            with self._arrived:
-                if self._newest is not None and hand.t <= self._newest:
-                    return  # a restarted simulator sending its tick again: had it
-                self.windows.add(HUMAN, hand.t, hand.position()[:2])
-                self._newest = hand.t
-                self._arrived.notify_all()
-
-        self._subscription = bus.subscribe(HAND_TOPIC, on_hand)
+        self._subscription = bus.subscribe(HAND_TOPIC, self._on_hand)
         host.executive.on_decision = self.publish
 
     def close(self) -> None:
@@ -260,37 +246,35 @@ class DecisionPublisher:
         if self.host.executive.on_decision == self.publish:
             self.host.executive.on_decision = None
 
-    def publish(self, observation: Any, decision: Any) -> None:
-        """The decision, and its observation with the force as the samples it came from."""
-        from cobench.runtime.executive import zero_force
-        from cobench.runtime.recording.observation import ZERO_FORCE_RECORD, observation_message
-        from cobench.runtime.recording.topics import DECISION_TOPIC, OBSERVATION_TOPIC
+    def _on_hand(self, payload: bytes) -> None:
+        try:
+            hand = decode_hand_position(payload)
+        except MessageError:
+            return
+        with self._arrived:
+            newest = self.windows.newest(HUMAN)
+            if newest is not None and hand.t <= newest:
+                return  # a restarted simulator sending its tick again: had it
+            self.windows.add(HUMAN, hand.t, hand.position()[:2])
+            self._arrived.notify_all()
 
-        if observation.force is zero_force:
-            force = dict(ZERO_FORCE_RECORD)
-        else:
-            request, first = self.host.request, self.host.first
-            wanted = None if request is None else request.sample_t
-            missed = (  # a restarted executive: that sample went out before it listened
-                first is not None
-                and first.seq > 1
-                and first.sample_t is not None
-                and wanted is not None
-                and wanted <= first.sample_t
-            )
-            with self._arrived:
-                self._arrived.wait_for(
-                    lambda: (
-                        wanted is None
-                        or (self._newest is not None and self._newest >= wanted)
-                        or (missed and self._newest is None)
-                    ),
-                    self.timeout,
-                )
-                force = self.windows.force_record(observation.t, exclude=(observation.agent,))
-        message = observation_message(observation, decision, force)
-        self.bus.publish(OBSERVATION_TOPIC, encode(message))
-        self.bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
+    def publish(self, observation: Observation, decision: Decision) -> None:
+        """The decision, and its observation with the force as the samples it came from."""
+        request, first = self.host.request, self.host.first
+        wanted = None if request is None else request.sample_t
+        # A restarted executive: the samples up to its first tick's went out before it listened.
+        before_us = first.sample_t if first is not None and first.seq > 1 else None
+        if wanted is not None and before_us is not None and wanted <= before_us:
+            wanted = None
+
+        def arrived() -> bool:
+            newest = self.windows.newest(HUMAN)
+            return wanted is None or (newest is not None and newest >= wanted)
+
+        with self._arrived:
+            self._arrived.wait_for(arrived, self.timeout)
+            force = force_record(observation, self.windows)
+        publish_decision(self.bus, observation, decision, force)
 
 
 # -- the simulator node ------------------------------------------------------------------------
@@ -362,8 +346,7 @@ class SimRun:
         versions += [int(reply.snapshot["version"]) for reply in read if reply.ok]
         if not versions:
             return
-        tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
-        version = int(tree.snapshot()["version"])
+        version = self._manager_version()
         if version < max(versions):
             raise RuntimeError(
                 f"the task tree manager's tree is at version {version}, but this episode's "
@@ -372,9 +355,16 @@ class SimRun:
                 "episode"
             )
 
-    def _fresh_tree(self) -> None:
+    def _manager_version(self) -> int:
+        """The version of the manager's tree, asked patiently (it may be starting)."""
         tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
-        version = int(tree.snapshot()["version"])
+        try:
+            return int(tree.snapshot()["version"])
+        finally:
+            tree.close()
+
+    def _fresh_tree(self) -> None:
+        version = self._manager_version()
         if version != 0:
             raise RuntimeError(
                 f"the task tree manager's tree is at version {version}, not fresh: start it "
@@ -441,10 +431,9 @@ class SimRun:
     def _play(self, journal: JournalBus | None) -> ScenarioResult:
         resumed = journal is not None and journal.resumed
         self.wait_for_nodes(resumed=resumed)
-        if journal is not None and resumed:
-            self._same_manager(journal)
         bus: Bus = self.bus if journal is None else journal
         if journal is not None and resumed:
+            self._same_manager(journal)
             print(
                 f"sim: resuming the episode: replaying the {journal.replayed} answers of "
                 f"{journal.path}",
@@ -472,11 +461,12 @@ class SimRun:
             robot=robot,
             request_ids=None if journal is None else journal.request_ids(),
         )
-        replaying = [resumed]
+        replaying = resumed
 
         def on_tick(t: float) -> None:
-            if replaying[0] and journal is not None and not journal.replaying:
-                replaying[0] = False
+            nonlocal replaying
+            if replaying and journal is not None and not journal.replaying:
+                replaying = False
                 print(f"sim: replayed the episode to t={t:.2f} s; live again", flush=True)
             bus.publish(CLOCK_TOPIC, clock_message(t))
 

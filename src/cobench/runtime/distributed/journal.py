@@ -30,7 +30,6 @@ import logging
 import os
 import threading
 import uuid
-from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,10 +106,6 @@ class _Journal:
     """Bytes of complete lines."""
 
 
-def _record(line: bytes) -> Any:
-    return json.loads(line)
-
-
 def _read(path: Path) -> _Journal | None:
     """What the journal at ``path`` holds; None if it is missing or empty. ``JournalError`` if
     a complete line is not a journal line."""
@@ -123,7 +118,7 @@ def _read(path: Path) -> _Journal | None:
     if not lines:
         return None
     try:
-        header = _record(lines[0])
+        header = json.loads(lines[0])
     except ValueError as error:
         raise JournalError(f"{path}: line 1 is not a journal header: {error}") from None
     if not isinstance(header, dict) or header.get("format") != FORMAT:
@@ -135,7 +130,7 @@ def _read(path: Path) -> _Journal | None:
     published, ended = 0, False
     for number, line in enumerate(lines[1:], start=2):
         try:
-            record = _record(line)
+            record = json.loads(line)
             if isinstance(record, dict) and set(record) == {"published"}:
                 count = record["published"]
                 if isinstance(count, bool) or not isinstance(count, int) or count < published:
@@ -169,7 +164,10 @@ class JournalBus:
         self.path = path
         self.episode = json.loads(json.dumps(dict(episode)))
         found = _read(path)
-        self._pending: deque[Entry] = deque()
+        self._entries: list[Entry] = []
+        """The journal's answers when it was opened, replayed in order."""
+        self._next = 0
+        """The entry the next replayed call takes."""
         self._published = 0
         if found is None:
             self.nonce = uuid.uuid4().hex
@@ -187,16 +185,15 @@ class JournalBus:
                     "path for a new episode"
                 )
             self.nonce = str(found.header["nonce"])
-            self._pending.extend(found.entries)
+            self._entries = found.entries
             self._published = found.published
             os.truncate(path, found.complete)
-        self.replayed = len(self._pending)
+        self.replayed = len(self._entries)
         """Calls the journal had answered when it was opened (0: a fresh start)."""
         self.to_suppress = self._published
         """Messages the dead simulator had published, not to be published again."""
         self.suppressed = 0
         """Messages not published because they were replayed."""
-        self._answers = list(self._pending)
         self._lock = threading.Lock()
         self._file = path.open("ab")
         self._ids = itertools.count(1)
@@ -210,11 +207,11 @@ class JournalBus:
     def replaying(self) -> bool:
         """Whether calls are still answered, or messages held back, from the journal."""
         with self._lock:
-            return bool(self._pending) or self.suppressed < self.to_suppress
+            return self._next < self.replayed or self.suppressed < self.to_suppress
 
     def answers(self, service: str) -> list[bytes]:
         """The journal's answers to ``service`` when it was opened, in order."""
-        return [entry.reply for entry in self._answers if entry.service == service]
+        return [entry.reply for entry in self._entries if entry.service == service]
 
     def request_ids(self) -> Callable[[], str]:
         """Request ids for the task tree that are the same in a replay: ``<nonce>-<n>``, the
@@ -245,17 +242,17 @@ class JournalBus:
         call it answered), else the inner bus's answer, journaled before it is returned."""
         digest = request_digest(request)
         with self._lock:
-            if self._pending:
-                entry = self._pending.popleft()
+            if self._next < self.replayed:
+                entry = self._entries[self._next]
+                self._next += 1
                 if (entry.service, entry.request) != (service, digest):
-                    number = self.replayed - len(self._pending)
                     raise JournalDivergenceError(
-                        f"replayed call {number} of {self.replayed} is {service} (request "
+                        f"replayed call {self._next} of {self.replayed} is {service} (request "
                         f"{digest}), but the journal answered {entry.service} (request "
                         f"{entry.request}) there: this simulator did not replay the same "
                         "episode"
                     )
-                if not self._pending:
+                if self._next == self.replayed:
                     log.info("journal %s replayed (%d calls): live", self.path, self.replayed)
                 return entry.reply
         reply = self.bus.call(service, request, timeout)

@@ -271,7 +271,6 @@ class ExecutiveHost:
         self.first: TickRequest | None = None
         """The first tick this host made (``seq`` above 1: it took over an episode)."""
         self._last: tuple[int, bytes] | None = None
-        self._reconciled = False
         self._queue: queue.Queue[tuple[bytes, Reply] | None] = queue.Queue()
         self._worker = threading.Thread(target=self._work, name=f"executive-{agent}", daemon=True)
         self._worker.start()
@@ -336,7 +335,6 @@ class ExecutiveHost:
         self.request = request
         if self.first is None:
             self.first = request
-        if not self._reconciled:
             self._reconcile()
         force = zero_force if self.force is None else self.force(request.t, request.sample_t)
         senses = Senses(
@@ -371,7 +369,6 @@ class ExecutiveHost:
         that is gone are stopped, and the roles the tree says this agent holds are given
         back (skill nodes under way failed first), so planning starts from the manager's
         state. A fresh episode has neither, and nothing happens."""
-        self._reconciled = True
         for arm in self.arms.values():
             if arm.is_commanded():
                 log.warning("executive %s: stopping %s, left moving", self.agent, arm.name)

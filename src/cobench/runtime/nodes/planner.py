@@ -59,8 +59,7 @@ from cobench.runtime.bus import (
 from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, decode_hand_position
-from cobench.runtime.recording.observation import HandWindows, observation_message
-from cobench.runtime.recording.topics import OBSERVATION_TOPIC
+from cobench.runtime.recording.observation import HandWindows, publish_decision
 from cobench.runtime.tasktree.manager import GET, STATE
 from cobench.socialforce import SocialForceField, SocialForceParams
 
@@ -68,7 +67,6 @@ log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
 
-DECISION_TOPIC = "/planner/decision"
 """Where each decision goes (``Decision.to_dict()``)."""
 
 STATUS_TOPIC = "/planner/status"
@@ -539,9 +537,7 @@ class PlannerNode:
         elif decision.action is not Action.WAIT:
             self._halted = False
         force = self.windows.force_record(observation.t, exclude=(self.agent,))
-        message = observation_message(observation, decision, force)
-        self.bus.publish(OBSERVATION_TOPIC, encode(message))
-        self.bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
+        publish_decision(self.bus, observation, decision, force)
         self.decisions += 1
         self.last = decision
 

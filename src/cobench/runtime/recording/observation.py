@@ -33,6 +33,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from cobench.planning import Decision, ForceFn, Mode, Observation, PlannerParams
+from cobench.runtime.bus import Bus
+from cobench.runtime.codec import encode
+from cobench.runtime.recording.topics import DECISION_TOPIC, OBSERVATION_TOPIC
 from cobench.socialforce import SocialForceField, SocialForceParams
 from cobench.socialforce.estimator import TIME_TOLERANCE
 
@@ -65,6 +68,11 @@ class HandWindows:
         horizon = float(t) - 2.0 * self.params.window - TIME_TOLERANCE
         while samples and samples[0][0] < horizon:
             samples.popleft()
+
+    def newest(self, agent: str) -> float | None:
+        """The stamp of ``agent``'s newest sample, or None before its first."""
+        samples = self._samples.get(agent)
+        return samples[-1][0] if samples else None
 
     def window(self, agent: str, now: float) -> list[list[float]]:
         """``agent``'s samples the estimator fits at ``now``: ``now - window <= t <= now``,
@@ -129,6 +137,18 @@ def observation_message(
         "force": dict(force),
         "decision": decision.to_dict(),
     }
+
+
+def publish_decision(
+    bus: Bus, observation: Observation, decision: Decision, force: Mapping[str, Any] | None
+) -> None:
+    """Publish one decision: with ``force`` (its ``force`` record), first its observation on
+    ``/planner/observation`` (reliably: a replay needs every one), then the decision on
+    ``/planner/decision`` (lossy: it is for the screens)."""
+    if force is not None:
+        message = observation_message(observation, decision, force)
+        bus.publish(OBSERVATION_TOPIC, encode(message))
+    bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
 
 
 def _zero(points: np.ndarray) -> np.ndarray:

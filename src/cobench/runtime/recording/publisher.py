@@ -32,14 +32,12 @@ from cobench.runtime.nodes.messages import HAND_TOPIC, Time
 from cobench.runtime.recording.observation import (
     ZERO_FORCE_RECORD,
     HandWindows,
-    observation_message,
+    publish_decision,
 )
 from cobench.runtime.recording.topics import (
-    DECISION_TOPIC,
     EVENTS_TOPIC,
     FORCE_TOPIC,
     KINECT_TOPIC,
-    OBSERVATION_TOPIC,
     WORKBENCH_TOPIC,
 )
 from cobench.sim import layout
@@ -55,6 +53,14 @@ KINECT_POINTS = 4000
 
 SampleHook = Callable[[str, float, np.ndarray], None]
 DecisionHook = Callable[[Observation, Decision], None]
+
+
+def force_record(observation: Observation, windows: HandWindows) -> dict[str, Any]:
+    """The ``force`` record of an executive's decision: its hand samples from ``windows``,
+    or the zero force's (the random baseline's) record."""
+    if observation.force is zero_force:
+        return dict(ZERO_FORCE_RECORD)
+    return windows.force_record(observation.t, exclude=(observation.agent,))
 
 
 class EpisodeLike(Protocol):
@@ -128,14 +134,8 @@ class EpisodePublisher:
     # -- hooks ------------------------------------------------------------------------------
 
     def _on_decision(self, observation: Observation, decision: Decision) -> None:
-        if self._windows is not None:
-            if observation.force is zero_force:
-                force = dict(ZERO_FORCE_RECORD)
-            else:
-                force = self._windows.force_record(observation.t, exclude=(observation.agent,))
-            message = observation_message(observation, decision, force)
-            self.bus.publish(OBSERVATION_TOPIC, encode(message))
-        self.bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
+        force = None if self._windows is None else force_record(observation, self._windows)
+        publish_decision(self.bus, observation, decision, force)
 
     # -- after each step --------------------------------------------------------------------
 

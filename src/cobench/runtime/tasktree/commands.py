@@ -112,14 +112,15 @@ def run_manager(args: argparse.Namespace) -> int:
     listen = tuple(args.listen or [DEFAULT_ENDPOINT])
     authenticator = None
     given = getattr(args, "auth_secret", None)
-    if given and not getattr(args, "authenticate", False):
+    authenticate = bool(getattr(args, "authenticate", False))
+    if given and not authenticate:
         print(
             "cobench taskmanager: --auth-secret without --authenticate: this manager would "
             "authenticate no one; add --authenticate, or leave the secret out",
             file=sys.stderr,
         )
         return 2
-    if getattr(args, "authenticate", False):
+    if authenticate:
         secret = given or os.environ.get("COBENCH_AUTH_SECRET")
         if not secret:
             print(
