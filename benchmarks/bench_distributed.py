@@ -18,8 +18,8 @@ import json
 import time
 
 from _harness import report
-from cobench.experiments.scenarios import ScenarioConfig, run_scenario
-from cobench.experiments.scenarios.distributed import run_distributed
+from cobench.scenarios import ScenarioConfig, run_scenario
+from cobench.scenarios.distributed import run_distributed
 
 
 def main() -> None:

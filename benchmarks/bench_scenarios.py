@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 from _harness import report
-from cobench.experiments.scenarios import ScenarioConfig, run_scenario
-from cobench.sim import layout
+from cobench.scenarios import ScenarioConfig, run_scenario
+from cobench.scene import layout
 from cobench.sim.workbench import Workbench
 
 

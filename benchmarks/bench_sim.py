@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from _harness import median_seconds, report
-from cobench.sim import layout
+from cobench.scene import layout
 from cobench.sim.workbench import Workbench
 
 SIM_SECONDS = 10.0

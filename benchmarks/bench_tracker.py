@@ -23,7 +23,8 @@ from _harness import median_seconds, report
 from cobench.perception import HandTracker, TrackerParams
 from cobench.runtime import InProcessBus
 from cobench.runtime.nodes import HandTrackerNode, SocialForceNode
-from cobench.sim import PointCloud, layout
+from cobench.scene import layout
+from cobench.sim import PointCloud
 from cobench.sim.workbench import Workbench
 
 FRAMES = 45

@@ -2,11 +2,12 @@
 
 A Python reference implementation of the collaborative workbench of Hayes & Scassellati,
 "Improving Implicit Communication in Mixed Human-Robot Teams with Social Force Detection".
-The pure core (``cobench.socialforce``, and later tasks, skills and planning) never imports a
-simulator or a network library; adapters and apps build on it.
+The layers, lowest first (docs/architecture.md): the pure core (``socialforce``, ``tasks``,
+``skills``, ``planning``, ``robot``, ``scene``), the adapters (``sim``, ``perception``), the
+``runtime``, the ``scenarios`` suite and the ``apps``; nothing imports a layer above it.
 """
 
-from cobench._mujoco import choose_gl_backend
+from cobench._gl import choose_gl_backend
 
 __version__ = "0.1.0"
 

@@ -1,5 +1,5 @@
 """``python -m cobench`` runs the command-line interface."""
 
-from cobench.cli import main
+from cobench.apps.cli import main
 
 raise SystemExit(main())

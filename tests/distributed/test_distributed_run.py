@@ -19,8 +19,8 @@ from typing import Any
 
 import pytest
 
-from cobench.experiments.scenarios.config import ScenarioConfig
-from cobench.experiments.scenarios.runner import run_scenario
+from cobench.scenarios.config import ScenarioConfig
+from cobench.scenarios.episode import run_scenario
 
 pytestmark = pytest.mark.slow
 

@@ -11,15 +11,15 @@ from typing import Any
 
 import pytest
 
-from cobench.experiments.scenarios.config import Policy, ScenarioConfig
-from cobench.experiments.scenarios.distributed import SimRun, start_executive
-from cobench.experiments.scenarios.runner import TASK, run_scenario, social_force_params
 from cobench.runtime.bus import InProcessBus
 from cobench.runtime.codec import decode
 from cobench.runtime.distributed import TickReply, tick_service
 from cobench.runtime.nodes.social_force import SocialForceNode
 from cobench.runtime.tasktree.manager import TaskTreeManager
 from cobench.runtime.tasktree.store import TaskStore
+from cobench.scenarios.config import Policy, ScenarioConfig
+from cobench.scenarios.distributed import SimRun, start_executive
+from cobench.scenarios.episode import TASK, run_scenario, social_force_params
 from cobench.tasks import load_task_definition
 
 
@@ -181,8 +181,8 @@ def test_a_lockstep_episode_recorded_from_the_bus_replays_every_decision(
 
 
 def test_the_node_kinds_offer_every_scenario_and_policy() -> None:
-    from cobench.experiments.scenarios.config import SCENARIOS, Policy
-    from cobench.experiments.scenarios.node_kinds import POLICY_NAMES, SCENARIO_NAMES
+    from cobench.scenarios.config import SCENARIOS, Policy
+    from cobench.scenarios.node_kinds import POLICY_NAMES, SCENARIO_NAMES
 
     assert tuple(SCENARIOS) == SCENARIO_NAMES
     assert tuple(p.value for p in Policy) == POLICY_NAMES

@@ -222,7 +222,7 @@ def test_hsv_range_can_wrap_through_red() -> None:
 
 
 def test_crop_box_is_the_table_footprint_by_default() -> None:
-    from cobench.sim import layout
+    from cobench.scene import layout
 
     assert layout.TABLE_SIZE == TABLE_SIZE
     crop = CropBox()
@@ -257,7 +257,7 @@ def test_perception_loads_neither_the_simulator_nor_the_network() -> None:
         "from cobench.perception.fake import Scene, synthetic_cloud;"
         "p.HandTracker().update(synthetic_cloud(Scene(), 0.0, np.random.default_rng(0)));"
         "bad = [m for m in sys.modules if m in ('mujoco', 'mink', 'zenoh')"
-        " or m.startswith(('cobench.sim', 'cobench.runtime', 'cobench.web'))];"
+        " or m.startswith(('cobench.sim', 'cobench.runtime', 'cobench.apps.web'))];"
         "assert not bad, bad"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

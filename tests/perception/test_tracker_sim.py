@@ -8,12 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from cobench.cli import main as cli_main
-from cobench.experiments import eval_tracker
+from cobench.apps.cli.parser import main as cli_main
+from cobench.apps.experiments import eval_tracker
 from cobench.perception import HandTracker, TrackerParams
 from cobench.perception._kernels import select_glove
 from cobench.perception.table import FLAT
-from cobench.sim import layout
+from cobench.scene import layout
 from cobench.sim.workbench import Workbench
 
 

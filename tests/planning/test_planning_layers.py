@@ -3,7 +3,7 @@
 import subprocess
 import sys
 
-FORBIDDEN = ("mujoco", "mink", "zenoh", "cobench.sim", "cobench.runtime", "cobench.web")
+FORBIDDEN = ("mujoco", "mink", "zenoh", "cobench.sim", "cobench.runtime", "cobench.apps.web")
 
 
 def test_planning_imports_without_the_simulator_or_the_network() -> None:

@@ -31,7 +31,7 @@ from cobench.runtime.executive import (
     plan_nodes,
     zero_force,
 )
-from cobench.sim import layout
+from cobench.scene import layout
 from cobench.skills.executor import staged_demonstration
 from cobench.skills.features import feature_arm, retarget
 from cobench.skills.library import shipped_library

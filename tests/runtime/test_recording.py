@@ -21,6 +21,7 @@ from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as RosbagReader
 from rosbags.typesys import Stores, get_typestore
 
+from cobench.apps.cli.recording import add_parser
 from cobench.runtime.bus import InProcessBus
 from cobench.runtime.codec import encode
 from cobench.runtime.recording import (
@@ -36,7 +37,6 @@ from cobench.runtime.recording.cdr import (
     point_cloud2,
     point_stamped,
 )
-from cobench.runtime.recording.commands import add_parser
 from cobench.socialforce import SocialForceField, SocialForceParams
 
 HUMBLE = get_typestore(Stores.ROS2_HUMBLE)

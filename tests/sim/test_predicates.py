@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from cobench.sim import layout
-from cobench.sim.predicates import (
+from cobench.scene import layout
+from cobench.scene.predicates import (
     WorldState,
     bases_joined,
     block_lifted,

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from cobench.sim import layout
+from cobench.scene import layout
 from cobench.sim.separation import ArmProximity, ProximitySensor
 from cobench.sim.workbench import Workbench
 

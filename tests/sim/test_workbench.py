@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from cobench.experiments.scripted_build import build, raised
 from cobench.robot.conformance import check_controller
 from cobench.robot.kinematics import tcp_position
 from cobench.robot.youbot import YOUBOT_ARM
-from cobench.sim import layout, predicates, reach
+from cobench.scenarios.scripted_build import build, raised
+from cobench.scene import layout, predicates
+from cobench.sim import reach
 from cobench.sim.human import HumanScript, SimulatedHuman
 from cobench.sim.workbench import Workbench
 
@@ -256,7 +257,7 @@ def test_a_gripper_closing_on_a_block_the_hand_holds_does_not_break_the_step() -
 
 
 def robot_part_steps(bench: Workbench):  # the arm reaches for red, which the hand holds
-    from cobench.experiments.scripted_build import robot_part
+    from cobench.scenarios.scripted_build import robot_part
 
     for k, label in enumerate(robot_part(bench)):
         if label == "lift red" or k > 2000:

@@ -4,20 +4,40 @@ training."""
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from cobench.experiments import construction_skills as cs
 from cobench.robot.kinematics import tcp_pose
-from cobench.sim import layout, predicates, reach
+from cobench.scene import layout, predicates
+from cobench.sim import reach
 from cobench.sim.skill_world import BenchWorld, world_solver
 from cobench.sim.workbench import Workbench
 from cobench.skills.executor import ExecutionState, staged_demonstration
 from cobench.skills.features import arm_features, feature_arm, state_reference
 from cobench.skills.library import shipped_library
 from cobench.skills.model import Skill
+
+SCRIPT = Path(__file__).parents[2] / "tools" / "teach_construction_skills.py"
+
+
+def _load_script() -> object:
+    """The teaching script, loaded as a module from ``tools/`` (it is not part of the package)."""
+    spec = importlib.util.spec_from_file_location("teach_construction_skills", SCRIPT)
+    assert spec is not None, SCRIPT
+    assert spec.loader is not None, SCRIPT
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+cs: Any = _load_script()
 
 MOVE = 0.025
 """How far (m) a block is moved from where it was during training."""
@@ -71,7 +91,7 @@ def test_the_teaching_script_makes_the_shipped_skills(skills: dict[str, Skill]) 
             assert a.values.keys() == b.values.keys()
             assert [a.values[k] for k in a.values] == pytest.approx(
                 [b.values[k] for k in a.values], abs=1e-4
-            ), f"{name}: regenerate with python -m cobench.experiments.construction_skills"
+            ), f"{name}: regenerate with python tools/teach_construction_skills.py"
 
 
 def build(bench: Workbench, skills: dict[str, Skill]) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 
 import pytest
 
-from cobench.web.demo import DemoOptions, DemoServer
+from cobench.apps.web.demo import DemoOptions, DemoServer
 
 CHROMIUM = Path("/usr/bin/chromium")
 REPO = Path(__file__).resolve().parents[2]

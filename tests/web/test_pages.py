@@ -20,11 +20,11 @@ import pytest
 import roslibpy
 from conftest import DemoFactory, Tab, wait_until
 
+from cobench.apps.web.demo import DemoServer
 from cobench.runtime.codec import decode
-from cobench.sim import layout
+from cobench.scenarios.realtime import HAND_COMMAND_TOPIC, layout_message
+from cobench.scene import layout
 from cobench.socialforce.ellipse import Ellipse
-from cobench.web.demo import DemoServer
-from cobench.web.live import HAND_COMMAND_TOPIC, layout_message
 
 OpenTab = Callable[..., Tab]
 

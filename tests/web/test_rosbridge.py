@@ -26,17 +26,17 @@ from websockets.sync.client import ClientConnection, connect
 from cobench.runtime import InProcessBus
 from cobench.runtime.codec import encode
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, Header, Point, Time
-from cobench.runtime.tasktree import EVENTS, STATE, TaskStore, TaskTreeManager
-from cobench.tasks import load_task_definition, snapshot_node
-from cobench.web.rosbridge import (
+from cobench.runtime.rosbridge.gateway import (
     DEFAULT_TOPICS,
     ClientStats,
     RosbridgeGateway,
     RosbridgeServer,
     serve_rosbridge,
 )
-from cobench.web.rosbridge_messages import STRING, TopicSpec
-from cobench.web.rosbridge_session import ClientSession, Frame
+from cobench.runtime.rosbridge.messages import STRING, TopicSpec
+from cobench.runtime.rosbridge.session import ClientSession, Frame
+from cobench.runtime.tasktree import EVENTS, STATE, TaskStore, TaskTreeManager
+from cobench.tasks import load_task_definition, snapshot_node
 
 DEADLINE = 5.0
 HAND_COMMAND = "/hand/command"

@@ -22,9 +22,9 @@ from websockets.sync.client import connect
 
 from cobench.runtime import InProcessBus
 from cobench.runtime.auth import AgentAuthenticator, agent_key
+from cobench.runtime.rosbridge.gateway import RosbridgeGateway, RosbridgeServer
 from cobench.runtime.tasktree import ADJUST, GET, TaskStore, TaskTreeManager
 from cobench.tasks import load_task_definition
-from cobench.web.rosbridge import RosbridgeGateway, RosbridgeServer
 
 SECRET = "agents-secret-for-gateway-tests"
 """The agents' secret the manager derives keys from (not the transport token)."""

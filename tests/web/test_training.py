@@ -1,4 +1,4 @@
-"""The skill training service (``cobench.web.training``) on an in-process bus, and its page."""
+"""The skill training service (``cobench.runtime.training``) on an in-process bus, and its page."""
 
 from __future__ import annotations
 
@@ -16,10 +16,10 @@ import pytest
 from cobench.robot.youbot import YOUBOT_ARM
 from cobench.runtime.bus import InProcessBus, ServiceUnavailableError
 from cobench.runtime.codec import decode, encode
+from cobench.runtime.training.service import STATE_TOPIC, TrainingService
 from cobench.skills.executor import staged_demonstration
 from cobench.skills.features import arm_features
 from cobench.skills.library import SkillLibrary, shipped_library, skill_to_dict
-from cobench.web.training import STATE_TOPIC, TrainingService
 
 ARM = "left_arm"
 DEFAULT = list(arm_features(ARM))

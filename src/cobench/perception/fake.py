@@ -19,7 +19,7 @@ from cobench.perception.params import TABLE_SIZE
 FloatArray = NDArray[np.float64]
 
 GLOVE_RGB = (242, 217, 26)
-"""The glove's colour (``cobench.sim.layout.GLOVE_RGBA`` as bytes), shaded per point."""
+"""The glove's colour (``cobench.scene.layout.GLOVE_RGBA`` as bytes), shaded per point."""
 
 TABLE_RGB = (184, 153, 115)
 

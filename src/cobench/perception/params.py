@@ -19,7 +19,7 @@ camera); ``"fit"`` fits z = a·x + b·y + c to the lowest surface in the crop ev
 robustly (trimmed least squares), for a camera whose extrinsics are a little off."""
 
 TABLE_SIZE = (1.83, 0.762)
-"""The workbench table's top (x, y) in metres (``cobench.sim.layout.TABLE_SIZE``; perception
+"""The workbench table's top (x, y) in metres (``cobench.scene.layout.TABLE_SIZE``; perception
 does not import the simulator, a test keeps the two equal)."""
 
 

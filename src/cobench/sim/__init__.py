@@ -1,29 +1,20 @@
-"""The simulated workbench in MuJoCo (``cobench.robot``'s arm model and IK use MuJoCo too).
+"""The simulated workbench in MuJoCo: an adapter behind the core's boundaries.
 
 ``Workbench`` holds the model (two youBot arms, three blocks, the human's hand, the overhead
-Kinect); ``predicates`` says whether the construction task's goals hold.
+Kinect) and implements the arm and camera boundaries on it; ``mjcf`` and ``ik`` are the arm's
+MuJoCo model and inverse kinematics. The workbench's geometry and goal predicates are pure
+and live in ``cobench.scene``. Nothing is imported here, so ``import cobench`` loads no simulator.
 """
 
-from cobench.sim.camera import PointCloud
-from cobench.sim.predicates import (
-    WorldState,
-    bases_joined,
-    block_lifted,
-    block_reached,
-    construction_done,
-    red_on_top,
-)
+from __future__ import annotations
 
-__all__ = [
-    "PointCloud",
-    "Workbench",
-    "WorldState",
-    "bases_joined",
-    "block_lifted",
-    "block_reached",
-    "construction_done",
-    "red_on_top",
-]
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from cobench.sim.camera import PointCloud
+    from cobench.sim.workbench import Workbench
+
+__all__ = ["PointCloud", "Workbench"]
 
 
 def __getattr__(name: str) -> object:
@@ -31,4 +22,8 @@ def __getattr__(name: str) -> object:
         from cobench.sim.workbench import Workbench
 
         return Workbench
-    raise AttributeError(name)
+    if name == "PointCloud":
+        from cobench.sim.camera import PointCloud
+
+        return PointCloud
+    raise AttributeError(f"module 'cobench.sim' has no attribute {name!r}")

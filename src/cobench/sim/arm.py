@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 from cobench.robot.command_state import CommandState
 from cobench.robot.controller import validate_gripper_command, validate_joint_command
 from cobench.robot.youbot import YOUBOT_ARM, ArmSpec
-from cobench.sim import layout
+from cobench.scene import layout
 
 if TYPE_CHECKING:
     from cobench.sim.workbench import Workbench
@@ -59,7 +59,7 @@ class SimArmController:
         self._qpos = np.array([a for a, _ in addresses])
         self._qvel = np.array([d for _, d in addresses])
         self._ctrl = np.array([actuator(j) for j in joints])
-        # Velocity feed-forward (cobench.robot.mjcf.tracking_ctrl): a position actuator pushes
+        # Velocity feed-forward (cobench.sim.mjcf.tracking_ctrl): a position actuator pushes
         # kp (ctrl - q) - kv qdot, so ctrl = q_ref + (kv / kp) qdot_ref cancels the lag.
         self._lead = -model.actuator_biasprm[self._ctrl, 2] / model.actuator_gainprm[self._ctrl, 0]
         self._ctrl_low, self._ctrl_high = model.actuator_ctrlrange[self._ctrl].T.copy()

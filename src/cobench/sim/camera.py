@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cobench.sim import layout
+from cobench.scene import layout
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +70,7 @@ class RgbdCamera:
         rng: np.random.Generator,
         noise: float = 1.0,
     ) -> None:
-        from cobench._mujoco import mujoco
+        from cobench.sim._mujoco import mujoco
 
         self._mujoco = mujoco()
         self.model = model

@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobench.motion import minimum_jerk_point
-from cobench.sim import layout
+from cobench.scene import layout
 
 if TYPE_CHECKING:
     from cobench.sim.workbench import Workbench

@@ -1,6 +1,6 @@
 """Reaching in the workbench's world frame: IK for a world point, and waiting for motions.
 
-The arms' IK (``cobench.robot.ik``) works in each arm's base frame; these helpers move world
+The arms' IK (``cobench.sim.ik``) works in each arm's base frame; these helpers move world
 targets into it, turn the gripper about its axis so the fingers close across a block, and
 play the motion on the simulator. Scripted tests, experiments and the skill executor use them.
 """
@@ -13,10 +13,10 @@ from dataclasses import replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobench.robot.ik import IKResult, solve_ik
 from cobench.robot.kinematics import tcp_pose
 from cobench.robot.youbot import YOUBOT_ARM
-from cobench.sim import layout
+from cobench.scene import layout
+from cobench.sim.ik import IKResult, solve_ik
 from cobench.sim.workbench import Workbench
 
 FloatArray = NDArray[np.float64]

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cobench.sim import layout
+from cobench.scene import layout
 
 if TYPE_CHECKING:
     from cobench.sim.workbench import Workbench

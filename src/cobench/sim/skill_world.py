@@ -12,9 +12,9 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobench.robot.ik import solve_ik
 from cobench.robot.kinematics import tcp_pose
 from cobench.sim import reach
+from cobench.sim.ik import solve_ik
 from cobench.sim.workbench import Workbench
 
 FloatArray = NDArray[np.float64]

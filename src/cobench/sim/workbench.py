@@ -10,11 +10,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobench._mujoco import mujoco as _mujoco
-from cobench.sim import layout
+from cobench.scene import layout
+from cobench.scene.predicates import WorldState
+from cobench.sim._mujoco import mujoco as _mujoco
 from cobench.sim.arm import SimArmController
 from cobench.sim.camera import RgbdCamera
-from cobench.sim.predicates import WorldState
 from cobench.sim.world import build_model, weld_name
 
 FloatArray = NDArray[np.float64]

@@ -1,7 +1,7 @@
 """Builds the workbench's MuJoCo model with ``MjSpec``: table, arms, blocks, hand, Kinect.
 
-Everything placed here comes from ``cobench.sim.layout``; the arms come from
-``cobench.robot.mjcf.add_arm``, the same description the kinematics and IK use.
+Everything placed here comes from ``cobench.scene.layout``; the arms come from
+``cobench.sim.mjcf.add_arm``, the same description the kinematics and IK use.
 
 Grasping is by contact and friction. Because a 5 cm-scale physics grasp is fragile at a 2 ms
 step, each (gripper, block) and (hand, block) pair also has a weld constraint, off by default,
@@ -14,8 +14,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from cobench._mujoco import mujoco as _mujoco
-from cobench.sim import layout
+from cobench.scene import layout
+from cobench.sim._mujoco import mujoco as _mujoco
 
 
 def _quat_z(angle: float) -> list[float]:
@@ -25,7 +25,7 @@ def _quat_z(angle: float) -> list[float]:
 def build_spec() -> Any:
     """The workbench as an ``mujoco.MjSpec`` (not compiled)."""
     mujoco = _mujoco()
-    from cobench.robot.mjcf import add_arm, set_recommended_options
+    from cobench.sim.mjcf import add_arm, set_recommended_options
 
     spec = mujoco.MjSpec()
     spec.modelname = "cobench_workbench"

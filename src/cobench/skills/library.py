@@ -419,8 +419,8 @@ class SkillLibrary:
 
 
 def default_library() -> SkillLibrary:
-    """The user's library: ``cobench.runtime.paths.data_dir() / "skills"``."""
-    from cobench.runtime.paths import data_dir
+    """The user's library: ``cobench.paths.data_dir() / "skills"``."""
+    from cobench.paths import data_dir
 
     return SkillLibrary(data_dir() / "skills")
 

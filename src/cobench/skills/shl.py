@@ -17,7 +17,7 @@ equals ``json.load`` of the original (for the lab's 26 files, byte for byte).
 
 End-effector positions are computed by forward kinematics of our youBot model where a state
 has all five joints of an arm, in the world frame of our workbench (that arm's base pose from
-``cobench.sim.layout``); pass ``bases`` for other placements (an identity pose gives
+``cobench.scene.layout``); pass ``bases`` for other placements (an identity pose gives
 base-frame positions). The lab's own arm stood elsewhere, so these are where the TCP would be
 if the skill played on our arm, not where it was in the lab.
 """
@@ -226,7 +226,7 @@ def feature_to_sensor(feature: str, prefix_map: Mapping[str, str] | None = None)
 
 def workbench_bases() -> dict[str, npt.NDArray[np.float64]]:
     """World poses (4x4) of our arms' ``link_0`` on the workbench (DESIGN.md §6)."""
-    from cobench.sim import layout  # pure numbers; no simulator is loaded
+    from cobench.scene import layout  # pure numbers; no simulator is loaded
 
     return {arm: np.asarray(layout.arm_base_pose(arm)) for arm in layout.ARM_NAMES}
 

@@ -6,7 +6,7 @@ simulator's arms through :class:`RemoteArm` and decides on the social force node
 for the very tick (:class:`ForceFeed`); the simulator journals what it hears
 (:class:`JournalBus`), so that, killed, it is started again and goes on.
 ``cobench run --distributed`` puts the pieces together
-(``cobench.experiments.scenarios.distributed``).
+(``cobench.scenarios.distributed``).
 """
 
 from cobench.runtime.distributed.arms import ArmState, RemoteArm
@@ -21,7 +21,7 @@ from cobench.runtime.distributed.lockstep import (
     status_service,
     tick_service,
 )
-from cobench.runtime.distributed.tree import PatientTaskTree
+from cobench.runtime.tasktree.patient import PatientTaskTree
 
 __all__ = [
     "ArmState",

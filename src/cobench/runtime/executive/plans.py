@@ -34,7 +34,7 @@ from cobench.skills.model import Skill
 FloatArray = NDArray[np.float64]
 
 BasePose = Callable[[str], FloatArray]
-"""``arm name -> 4x4`` world pose of the arm's base (``cobench.sim.layout.arm_base_pose``)."""
+"""``arm name -> 4x4`` world pose of the arm's base (``cobench.scene.layout.arm_base_pose``)."""
 
 
 class PlanError(ValueError):

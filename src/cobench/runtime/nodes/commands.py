@@ -6,7 +6,7 @@ recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the 
 WebSocket gateway onto the bus), ``planner`` (hand samples and the task tree in,
 ``/planner/decision`` out), and a scenario's two halves, ``sim`` (the workbench and the
 scripted human; the clock) and ``executive`` (the robot's executive, stepped by ``sim``): see
-``cobench.experiments.scenarios.distributed``.
+``cobench.scenarios.distributed``.
 
 Every node joins the bus the same way. ``--listen`` (repeatable) is where it accepts
 connections: by default an ephemeral loopback port, so that peers told about it (Zenoh's gossip)
@@ -96,7 +96,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     manager.add_argument("--task", default="construction", help="shipped task name or a path")
     manager.add_argument("--db", type=Path, help="SQLite file (default: per-user data dir)")
     _bus_arguments(manager, f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})")
-    from cobench.runtime.tasktree.commands import add_authenticate_argument
+    from cobench.apps.cli.tasktree import add_authenticate_argument
 
     add_authenticate_argument(manager)
     manager.set_defaults(handler=run_taskmanager)
@@ -205,7 +205,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     _bus_arguments(planner)
     planner.set_defaults(handler=run_planner)
 
-    from cobench.experiments.scenarios.node_kinds import add_node_kinds
+    from cobench.scenarios.node_kinds import add_node_kinds
 
     add_node_kinds(kinds, _bus_arguments)  # sim and executive: a scenario's two halves
 
@@ -326,7 +326,7 @@ serve = _serve
 
 def run_taskmanager(args: argparse.Namespace) -> int:
     """``cobench taskmanager`` with these arguments."""
-    from cobench.runtime.tasktree.commands import run_manager
+    from cobench.apps.cli.tasktree import run_manager
 
     listen, connect = endpoints(args)
     return run_manager(
@@ -427,7 +427,7 @@ def run_gateway(args: argparse.Namespace) -> int:
 
     def start(bus: Bus, stop: threading.Event) -> _Node:
         # The gateway lives with the web apps; only this command reaches up to it.
-        from cobench.web.rosbridge import RosbridgeGateway, RosbridgeServer
+        from cobench.runtime.rosbridge.gateway import RosbridgeGateway, RosbridgeServer
 
         gateway = RosbridgeGateway(bus, keys=keys)
         try:
@@ -564,7 +564,7 @@ def _play_sim(args: argparse.Namespace, bus: Bus, stop: threading.Event) -> Call
 
     from cobench.perception import HandTracker, TrackerParams
     from cobench.runtime.nodes.hand_tracker import HandTrackerNode
-    from cobench.sim import layout
+    from cobench.scene import layout
     from cobench.sim.human import HumanScript, SimulatedHuman
     from cobench.sim.workbench import Workbench
 

@@ -96,7 +96,7 @@ class LayoutWorld:
     """Blocks where the layout puts them, or where ``/workbench/state`` last said they were."""
 
     def __init__(self, positions: Mapping[str, FloatArray] | None = None) -> None:
-        from cobench.sim import layout
+        from cobench.scene import layout
 
         self.positions: dict[str, FloatArray] = {
             spec.name: np.array([spec.position[0], spec.position[1], spec.half_size[2]])
@@ -117,7 +117,7 @@ def construction_keyframes(
     the blocks are: ``plan_nodes`` with the shipped skills (or ``library_dir``'s), then
     ``keyframe_positions`` of each node on the layout's arm bases."""
     from cobench.runtime.executive.plans import keyframe_positions, plan_nodes
-    from cobench.sim import layout
+    from cobench.scene import layout
     from cobench.skills.library import SkillLibrary, shipped_library
 
     view = read_task_view(snapshot)

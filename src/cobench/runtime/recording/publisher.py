@@ -40,7 +40,7 @@ from cobench.runtime.recording.topics import (
     KINECT_TOPIC,
     WORKBENCH_TOPIC,
 )
-from cobench.sim import layout
+from cobench.scene import layout
 from cobench.socialforce import SocialForceField
 
 STATE_PERIOD = 1.0 / 25.0
@@ -64,7 +64,7 @@ def force_record(observation: Observation, windows: HandWindows) -> dict[str, An
 
 
 class EpisodeLike(Protocol):
-    """What the publisher reads of an episode (``cobench.experiments.scenarios.Episode``)."""
+    """What the publisher reads of an episode (``cobench.scenarios.Episode``)."""
 
     bench: Any
     robot: Any

@@ -1,0 +1,99 @@
+"""``cobench demo`` (the web demo, the default): start a :class:`DemoServer`, print where the UI
+is, open it in a browser unless ``--headless``, and run until Ctrl-C or SIGTERM."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cobench.runtime.signals import stop_on_signals
+
+
+def add_arguments(demo: argparse.ArgumentParser) -> None:
+    """The web demo's options (``--terminal`` keeps the terminal view's own)."""
+    demo.add_argument(
+        "--mode",
+        choices=["student", "peer", "instructor"],
+        default="peer",
+        help="the robot's behaviour (default peer)",
+    )
+    demo.add_argument(
+        "--scenario",
+        choices=["fig4", "fig5", "fig6"],
+        help="the scenario played (default: the mode's: fig4, fig5, fig6)",
+    )
+    demo.add_argument(
+        "--human",
+        choices=["scripted", "remote"],
+        default="scripted",
+        help="scripted: the scenario's human; remote: you, dragging the hand in the browser",
+    )
+    demo.add_argument("--port", type=int, default=8080, help="the UI's port (default 8080)")
+    demo.add_argument(
+        "--rosbridge-port", type=int, default=9090, help="the rosbridge port (default 9090)"
+    )
+    demo.add_argument("--headless", action="store_true", help="do not open a browser")
+    demo.add_argument(
+        "--task", type=Path, help="a task definition: the tablet alone, without a simulation"
+    )
+    demo.add_argument("--library", type=Path, help="the training page's skill library")
+    demo.add_argument(
+        "--record",
+        type=Path,
+        metavar="FILE.mcap",
+        help="record every topic of the live episode to an MCAP file (simulated time; "
+        "cobench replay reproduces its decisions)",
+    )
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    """Run the web demo until interrupted; 0 on a clean stop, 2 on bad options."""
+    from cobench.apps.web.demo import DemoOptions, DemoServer
+
+    speed = 1.0 if args.speed == 0 else args.speed
+    try:
+        options = DemoOptions(
+            mode=args.mode,
+            scenario=args.scenario,
+            human=args.human,
+            seed=args.seed,
+            speed=speed,
+            port=args.port,
+            rosbridge_port=args.rosbridge_port,
+            task=args.task,
+            library=args.library,
+            record=args.record,
+        )
+    except ValueError as error:
+        print(f"cobench demo: {error}", file=sys.stderr)
+        return 2
+    with stop_on_signals() as stop:
+        from cobench.runtime.recording import RecordingError
+
+        try:
+            server = DemoServer(options).start()
+        except (OSError, ValueError, RecordingError) as error:
+            print(f"cobench demo: {error}", file=sys.stderr)
+            return 2
+        try:
+            what = "the tablet" if options.task else f"{options.live.scenario} ({options.mode})"
+            print(f"cobench demo: {what} at {server.url}", flush=True)
+            print(f"cobench demo: rosbridge at {server.rosbridge_url}", flush=True)
+            print("cobench demo: Ctrl-C to stop", flush=True)
+            if not args.headless:
+                import webbrowser
+
+                webbrowser.open(server.url + "workbench")
+            while not stop.wait(0.5):
+                if server.live is not None and server.live.error is not None:
+                    print(
+                        f"cobench demo: the simulation stopped: {server.live.error}",
+                        file=sys.stderr,
+                    )
+                    return 1
+        finally:
+            server.stop()
+            if options.record is not None:
+                print(f"cobench demo: recorded to {options.record}", flush=True)
+    return 0

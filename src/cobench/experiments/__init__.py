@@ -1,1 +1,0 @@
-"""Experiments and scripted scenarios: deterministic inputs for demos, tests and studies."""

@@ -1,0 +1,282 @@
+"""What one scenario episode is asked to do, and what it reports (the contract of
+:func:`cobench.scenarios.run_scenario`).
+
+A scenario is one of the paper's figures played on the simulated workbench with a scripted,
+reactive human: ``fig4`` (the robot as a student), ``fig5`` (peers), ``fig6`` (the robot as
+an instructor). An episode is a scenario with a seed, a :class:`Policy` (the paper's planner
+or a baseline) and a :class:`Variation` (how this human and this table differ from the
+nominal ones), so experiments can run the same randomized episodes under each policy.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any
+
+import numpy as np
+
+from cobench.planning import Mode
+from cobench.scene.layout import BLOCK_NAMES
+
+SCENARIOS: Mapping[str, Mode] = {
+    "fig4": Mode.STUDENT,
+    "fig5": Mode.PEER,
+    "fig6": Mode.INSTRUCTOR,
+}
+"""Scenario name -> the robot's mode in it (paper Figs. 4, 5 and 6)."""
+
+MODE_SCENARIOS: Mapping[Mode, str] = {mode: name for name, mode in SCENARIOS.items()}
+"""Mode -> the scenario that exercises it."""
+
+BLOCK_SHIFT_LIMIT = 0.025
+"""Largest block displacement (m, per axis) a sampled variation applies: the shipped skills
+are tested to build the structure with blocks moved this far."""
+
+
+class Policy(StrEnum):
+    """Who decides what the robot does."""
+
+    SOCIAL = "social"
+    """The paper's planner in the scenario's mode, on the human's social force (lead 1)."""
+
+    RANDOM = "random"
+    """Baseline: roles chosen at random and run straight through; no social force (the peer
+    planner fed zero force: random ties, never aborts, never halts)."""
+
+    LEAD2 = "lead2"
+    """Baseline: the paper's planner on social force with ``lead = 2`` (the ellipse projected
+    one more inertia step ahead of the hand)."""
+
+
+def _positive(name: str, value: float) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ValueError(f"Variation.{name} must be a finite number, got {value!r}")
+    if value <= 0:
+        raise ValueError(f"Variation.{name} must be > 0, got {value!r}")
+    return float(value)
+
+
+@dataclass(frozen=True, slots=True)
+class Variation:
+    """How one episode's human and table differ from the nominal ones.
+
+    Attributes:
+        speed: the human's speed factor: every scripted motion takes ``duration / speed``.
+        reaction: seconds the human takes to react to what the robot does.
+        gesture_noise: standard deviation (m) of the human's aim and of the hand's jitter.
+        block_shifts: ``(block, dx, dy)`` displacements (m) applied to the blocks before the
+            episode starts.
+    """
+
+    speed: float = 1.0
+    reaction: float = 0.4
+    gesture_noise: float = 0.004
+    block_shifts: tuple[tuple[str, float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "speed", _positive("speed", self.speed))
+        object.__setattr__(self, "reaction", _positive("reaction", self.reaction))
+        noise = self.gesture_noise
+        if isinstance(noise, bool) or not isinstance(noise, int | float) or not 0 <= noise < 1:
+            raise ValueError(
+                f"Variation.gesture_noise must be a finite number of metres >= 0, got {noise!r}"
+            )
+        object.__setattr__(self, "gesture_noise", float(noise))
+        shifts = []
+        for entry in self.block_shifts:
+            if not isinstance(entry, tuple | list) or len(entry) != 3:
+                raise ValueError(f"Variation.block_shifts: expected (block, dx, dy), got {entry!r}")
+            block, dx, dy = entry
+            if block not in BLOCK_NAMES:
+                raise ValueError(
+                    f"Variation.block_shifts: unknown block {block!r}; the blocks are "
+                    f"{list(BLOCK_NAMES)}"
+                )
+            if not all(math.isfinite(v) and abs(v) <= BLOCK_SHIFT_LIMIT for v in (dx, dy)):
+                raise ValueError(
+                    f"Variation.block_shifts: {block!r} moved by ({dx}, {dy}) m; each axis must "
+                    f"be within ±{BLOCK_SHIFT_LIMIT} m"
+                )
+            shifts.append((str(block), float(dx), float(dy)))
+        object.__setattr__(self, "block_shifts", tuple(shifts))
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> Variation:
+        """A random human and table: speed in [0.8, 1.25], reaction in [0.2, 0.8] s, gesture
+        noise in [2, 8] mm, each block moved by up to ``BLOCK_SHIFT_LIMIT`` per axis."""
+        speed = float(rng.uniform(0.8, 1.25))
+        reaction = float(rng.uniform(0.2, 0.8))
+        noise = float(rng.uniform(0.002, 0.008))
+        shifts = tuple(
+            (name, *(float(v) for v in rng.uniform(-BLOCK_SHIFT_LIMIT, BLOCK_SHIFT_LIMIT, 2)))
+            for name in BLOCK_NAMES
+        )
+        return cls(speed, reaction, noise, shifts)  # type: ignore[arg-type]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form."""
+        return {
+            "speed": self.speed,
+            "reaction": self.reaction,
+            "gesture_noise": self.gesture_noise,
+            "block_shifts": [list(entry) for entry in self.block_shifts],
+        }
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioConfig:
+    """One episode to run.
+
+    Attributes:
+        scenario: ``fig4``, ``fig5`` or ``fig6``.
+        seed: seeds the simulator, the human and the planner's tie-breaking.
+        policy: the paper's planner or a baseline.
+        variation: the human and table of this episode.
+        order: instructor: the skill node ids to teach, in order (``None``: the scenario's
+            default, the paper's order).
+        max_time: simulated seconds after which the episode stops, completed or not.
+        hand_dropout: ``(start, duration)`` in sim seconds during which no hand sample
+            reaches the robot (a tracker dropout), or ``None``.
+    """
+
+    scenario: str
+    seed: int = 0
+    policy: Policy = Policy.SOCIAL
+    variation: Variation = field(default_factory=Variation)
+    order: tuple[str, ...] | None = None
+    max_time: float = 120.0
+    hand_dropout: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.scenario not in SCENARIOS:
+            raise ValueError(
+                f"unknown scenario {self.scenario!r}: expected one of {list(SCENARIOS)}"
+            )
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+        try:
+            object.__setattr__(self, "policy", Policy(self.policy))
+        except ValueError:
+            raise ValueError(
+                f"policy must be one of {[p.value for p in Policy]}, got {self.policy!r}"
+            ) from None
+        limit = self.max_time
+        if isinstance(limit, bool) or not isinstance(limit, int | float) or not 0 < limit < 1e6:
+            raise ValueError(f"max_time must be a number of seconds in (0, 1e6), got {limit!r}")
+        if self.order is not None:
+            order = tuple(self.order)
+            if not order or not all(isinstance(node, str) for node in order):
+                raise ValueError(f"order must be a non-empty list of skill node ids, got {order!r}")
+            object.__setattr__(self, "order", order)
+        if self.hand_dropout is not None:
+            window = self.hand_dropout
+            ok = isinstance(window, tuple | list) and len(window) == 2
+            if ok:
+                start, duration = window
+                ok = all(
+                    isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in window
+                ) and (start >= 0 and duration > 0)
+            if not ok:
+                raise ValueError(
+                    f"hand_dropout must be (start >= 0, duration > 0) in s, got {window!r}"
+                )
+
+    @property
+    def mode(self) -> Mode:
+        """The robot's mode in this scenario."""
+        return SCENARIOS[self.scenario]
+
+
+@dataclass(frozen=True, slots=True)
+class EpisodeMetrics:
+    """What an experiment compares between policies (one episode).
+
+    Attributes:
+        completed: the scenario's goal was reached (fig4, fig5: the structure is built and
+            the task tree is done; fig6: every lesson was taken up, except under the random
+            baseline, which does not teach: there the structure built and the tree done).
+        completion_time: sim seconds to completion, or ``None`` if not completed.
+        conflicts: how many times the hand came within ``CONFLICT_DISTANCE`` of a moving
+            robot arm (each entry counts once).
+        aborts: how many times the robot aborted a role.
+        protective_stops: how many times the speed-and-separation monitor stopped an arm.
+        idle_time: sim seconds before completion in which no arm was doing task work or a
+            demonstration (a retreat to rest is idle; a paused or halted skill is not).
+        min_separation: smallest distance (m) from the hand to a moving part of a robot arm
+            (``inf`` if no arm ever moved).
+        skills_run: how many skill executions started (demonstrations included).
+        guided: student mode (fig4): the fraction of the robot's skill executions that ran
+            the skill the instructor last gestured at; ``None`` in the other scenarios.
+    """
+
+    completed: bool
+    completion_time: float | None
+    conflicts: int
+    aborts: int
+    protective_stops: int
+    idle_time: float
+    min_separation: float
+    skills_run: int
+    guided: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (an infinite separation becomes ``None``)."""
+        return {
+            "completed": self.completed,
+            "completion_time": self.completion_time,
+            "conflicts": self.conflicts,
+            "aborts": self.aborts,
+            "protective_stops": self.protective_stops,
+            "idle_time": self.idle_time,
+            "min_separation": None if math.isinf(self.min_separation) else self.min_separation,
+            "skills_run": self.skills_run,
+            "guided": self.guided,
+        }
+
+
+CONFLICT_DISTANCE = 0.10
+"""The hand within this distance (m) of a moving arm counts as a conflict (issue 7)."""
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioResult:
+    """One episode's outcome: the JSON of ``cobench run`` plus the metrics.
+
+    Attributes:
+        config: what was run.
+        completed, sim_time, min_separation: as in :class:`EpisodeMetrics` (``sim_time`` is
+            when the episode stopped).
+        events: every event, oldest first, each ``{"t", "agent", "type", "node", ...}``.
+        metrics: the numbers an experiment compares.
+        learned_order: student mode: the skill node ids in the order the robot was led
+            through them (the task's learned preferred ordering); empty otherwise.
+    """
+
+    config: ScenarioConfig
+    completed: bool
+    sim_time: float
+    min_separation: float
+    events: Sequence[Mapping[str, Any]]
+    metrics: EpisodeMetrics
+    learned_order: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """The object ``cobench run ... --json`` prints."""
+        return {
+            "scenario": self.config.scenario,
+            "mode": self.config.mode.value,
+            "seed": self.config.seed,
+            "policy": self.config.policy.value,
+            "completed": self.completed,
+            "sim_time": self.sim_time,
+            "min_separation": (None if math.isinf(self.min_separation) else self.min_separation),
+            "events": [dict(event) for event in self.events],
+            "metrics": self.metrics.to_dict(),
+            "variation": self.config.variation.to_dict(),
+            "learned_order": list(self.learned_order),
+        }

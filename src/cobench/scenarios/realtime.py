@@ -1,0 +1,279 @@
+"""The live demo: one scenario episode stepped in real time, published on the bus.
+
+``LiveDemo`` runs an :class:`~cobench.scenarios.episode.Episode` in a thread,
+paced to the wall clock (``speed`` times real time), and publishes what the UI shows
+(:class:`~cobench.runtime.recording.publisher.EpisodePublisher`, shared with a recorded
+``cobench run``):
+
+- ``/workbench/state`` (25 Hz, lossy): time, blocks, arms (link origins, TCP, moving), hand;
+- ``/social_force/human`` (25 Hz, lossy): the hand's ellipse (``Ellipse.to_dict()``);
+- ``/hand/position`` (30 Hz, lossy): the hand samples the robot receives (PointStamped);
+- ``/planner/decision`` (each decision, lossy): ``Decision.to_dict()``;
+- ``/scenario/events`` (each event, reliable): the episode's events;
+- ``/kinect/points`` (1 Hz, lossy): the virtual Kinect's cloud, downsampled, from above
+  (rendered on the loop's thread: about 50 ms a frame, so the loop catches up after it).
+
+It listens on ``/hand/command`` (PointStamped) when the human is ``remote``: the browser's
+drag moves the hand. The task tree manager serves ``/task_tree/adjust`` on the same bus,
+and publishes ``/task_tree/state`` and ``/task_tree/events`` itself.
+
+Publishing never waits for a subscriber: the bus callbacks of the web gateway only enqueue.
+With ``record``, every topic also goes to an MCAP file (``McapRecorder``; the visual streams
+may be dropped from if the writer falls behind, nothing else is), and each decision comes with
+its ``/planner/observation`` for ``cobench replay``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cobench.planning import Mode
+from cobench.runtime.bus import Bus, Subscription
+from cobench.runtime.codec import MessageError, decode
+from cobench.runtime.nodes.messages import HAND_TOPIC
+from cobench.runtime.recording import McapRecorder
+from cobench.runtime.recording.publisher import (
+    KINECT_PERIOD,
+    KINECT_POINTS,
+    STATE_PERIOD,
+    EpisodePublisher,
+)
+from cobench.runtime.recording.topics import (
+    DECISION_TOPIC,
+    EPISODE_TOPICS,
+    EVENTS_TOPIC,
+    FORCE_TOPIC,
+    HAND_COMMAND_TOPIC,
+    KINECT_TOPIC,
+    OBSERVATION_TOPIC,
+    WORKBENCH_TOPIC,
+    is_lossy,
+)
+from cobench.scenarios.config import MODE_SCENARIOS, SCENARIOS, Policy, ScenarioConfig
+from cobench.scenarios.episode import TASK, Episode
+from cobench.scene import layout
+
+__all__ = [
+    "DECISION_TOPIC",
+    "EVENTS_TOPIC",
+    "FORCE_TOPIC",
+    "HAND_COMMAND_TOPIC",
+    "HAND_TOPIC",
+    "KINECT_PERIOD",
+    "KINECT_POINTS",
+    "KINECT_TOPIC",
+    "OBSERVATION_TOPIC",
+    "STATE_PERIOD",
+    "WORKBENCH_TOPIC",
+    "LiveDemo",
+    "LiveOptions",
+    "demo_database",
+    "layout_message",
+]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class LiveOptions:
+    """What the live demo plays.
+
+    Attributes:
+        mode: the robot's mode (student, peer, instructor).
+        scenario: fig4, fig5 or fig6 (default: the mode's).
+        human: ``scripted`` (the scenario's human) or ``remote`` (the browser drives the hand).
+        seed: the episode's seed.
+        speed: simulated seconds per wall second.
+        max_time: simulated seconds the episode may last.
+        kinect: publish the virtual Kinect's cloud.
+    """
+
+    mode: str = "peer"
+    scenario: str | None = None
+    human: str = "scripted"
+    seed: int = 0
+    speed: float = 1.0
+    max_time: float = 600.0
+    kinect: bool = True
+
+    def __post_init__(self) -> None:
+        try:
+            mode = Mode(self.mode)
+        except ValueError:
+            raise ValueError(
+                f"mode must be one of {[m.value for m in Mode]}, got {self.mode!r}"
+            ) from None
+        scenario = self.scenario or MODE_SCENARIOS[mode]
+        if scenario not in SCENARIOS:
+            raise ValueError(f"scenario must be one of {list(SCENARIOS)}, got {scenario!r}")
+        if SCENARIOS[scenario] is not mode:
+            raise ValueError(
+                f"scenario {scenario} is the {SCENARIOS[scenario].value} mode's; "
+                f"for --mode {mode.value} use {MODE_SCENARIOS[mode]}"
+            )
+        object.__setattr__(self, "scenario", scenario)
+        if self.human not in ("scripted", "remote"):
+            raise ValueError(f"human must be 'scripted' or 'remote', got {self.human!r}")
+        if not (isinstance(self.speed, int | float) and 0 < self.speed <= 20):
+            raise ValueError(f"speed must be in (0, 20] times real time, got {self.speed!r}")
+
+
+def layout_message() -> dict[str, Any]:
+    """The workbench's fixed geometry, for the pages to draw (m, world frame)."""
+    return {
+        "table": list(layout.TABLE_SIZE),
+        "arms": {arm: list(layout.arm_base(arm)) for arm in layout.ARM_NAMES},
+        "blocks": {
+            spec.name: {"half_size": list(spec.half_size), "rgba": list(spec.rgba)}
+            for spec in layout.BLOCKS
+        },
+        "hand_radius": layout.HAND_RADIUS,
+        "hand_bounds": [list(bound) for bound in layout.HAND_BOUNDS],
+    }
+
+
+class LiveDemo:
+    """Steps an episode in real time on ``bus`` and publishes it (see the module doc).
+
+    ``record``: an MCAP file to record every topic of the episode to, in simulated time
+    (``RecordingError`` at once if it cannot be written); the decisions then come with their
+    ``/planner/observation``, for ``cobench replay``.
+    """
+
+    def __init__(
+        self, options: LiveOptions, bus: Bus, database: Path, record: Path | None = None
+    ) -> None:
+        self.options = options
+        self.bus = bus
+        assert options.scenario is not None
+        config = ScenarioConfig(
+            options.scenario, seed=options.seed, policy=Policy.SOCIAL, max_time=options.max_time
+        )
+        self.recorder: McapRecorder | None = None
+        if record is not None:  # before the episode, so the manager's first state is kept
+            self.recorder = self._recorder(record, config)
+        try:
+            self.episode = Episode(config, database, bus=bus, human=options.human)
+        except BaseException:
+            if self.recorder is not None:
+                self.recorder.close()
+            raise
+        self.publisher = EpisodePublisher(
+            self.episode,
+            bus,
+            human=options.human,
+            kinect=options.kinect,
+            observations=record is not None,
+        )
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._subscriptions: list[Subscription] = []
+        self.error: BaseException | None = None
+        """What stopped the loop, if it failed."""
+
+    def _recorder(self, path: Path, config: ScenarioConfig) -> McapRecorder:
+        topics = [*EPISODE_TOPICS, HAND_COMMAND_TOPIC]
+        if self.options.kinect:
+            topics.append(KINECT_TOPIC)
+
+        def clock() -> float:  # simulated time; 0 while the episode is being built
+            episode = self.__dict__.get("episode")
+            return 0.0 if episode is None else float(episode.bench.time)
+
+        return McapRecorder(
+            path,
+            self.bus,
+            topics,
+            clock=clock,
+            lossy=[topic for topic in topics if is_lossy(topic)],
+            metadata={"scenario": config.scenario, "seed": str(config.seed), "time": "simulated"},
+        )
+
+    # -- lifecycle ----------------------------------------------------------------------
+
+    def start(self) -> LiveDemo:
+        """Start stepping (in a thread) and listening for hand commands."""
+        if self.options.human == "remote":
+            self._subscriptions.append(self.bus.subscribe(HAND_COMMAND_TOPIC, self._on_hand))
+        self._thread = threading.Thread(target=self._loop, name="cobench-live", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        """Stop stepping, stop listening, free the episode, finish the recording."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10)
+            self._thread = None
+        for subscription in self._subscriptions:
+            subscription.close()
+        self._subscriptions = []
+        self.publisher.close()
+        try:
+            self.episode.close()
+        finally:
+            if self.recorder is not None:
+                summary = self.recorder.close()
+                log.info("recorded %d messages in %s", summary.messages, summary.path)
+
+    def __enter__(self) -> LiveDemo:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- input --------------------------------------------------------------------------
+
+    def _on_hand(self, payload: bytes) -> None:
+        try:
+            message = decode(payload)
+            point = message["point"]
+            xyz = [float(point["x"]), float(point["y"]), float(point["z"])]
+            self.episode.command_hand(xyz if xyz[2] > 0.02 else xyz[:2])
+        except (MessageError, KeyError, TypeError, ValueError) as error:
+            log.warning("ignored a hand command: %s", error)
+
+    # -- the loop -----------------------------------------------------------------------
+
+    def _loop(self) -> None:
+        episode = self.episode
+        start_wall = time.monotonic()
+        start_sim = episode.bench.time
+        try:
+            while not self._stop.is_set():
+                if episode.finished:
+                    self.publisher.publish(force=True)
+                    self._stop.wait(0.2)
+                    continue
+                episode.step()
+                self.publisher.publish()
+                ahead = (episode.bench.time - start_sim) / self.options.speed - (
+                    time.monotonic() - start_wall
+                )
+                if ahead > 0:
+                    self._stop.wait(ahead)
+        except BaseException as error:  # report it; the web page shows the last state
+            log.exception("the live episode stopped")
+            self.error = error
+
+    def workbench_state(self) -> dict[str, Any]:
+        """What the live workbench page draws, now."""
+        return self.publisher.workbench_state()
+
+    def kinect_cloud(self) -> dict[str, Any]:
+        """The virtual Kinect's cloud, a fixed random subset of ``KINECT_POINTS`` points."""
+        return self.publisher.kinect_cloud()
+
+
+def demo_database() -> Path:
+    """The demo's task tree database, in the per-user data directory."""
+    from cobench.paths import data_dir
+
+    folder = data_dir() / "demo"
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder / f"{TASK}.taskdb"

@@ -1,1 +1,0 @@
-"""Views of the workbench's state for people: text for terminals (web views come later)."""
