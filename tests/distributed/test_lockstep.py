@@ -19,7 +19,8 @@ from cobench.runtime.tasktree.manager import TaskTreeManager
 from cobench.runtime.tasktree.store import TaskStore
 from cobench.scenarios.config import Policy, ScenarioConfig
 from cobench.scenarios.distributed import SimRun, start_executive
-from cobench.scenarios.episode import TASK, run_scenario, social_force_params
+from cobench.scenarios.episode import run_scenario
+from cobench.scenarios.robot import TASK, social_force_params
 from cobench.tasks import load_task_definition
 
 

@@ -10,7 +10,6 @@ from typing import Any
 import pytest
 
 from cobench.scenarios import Policy, ScenarioConfig, Variation
-from cobench.scenarios.episode import TASK, task_plans
 from cobench.scenarios.ordering import (
     LearnedOrdering,
     OrderingError,
@@ -20,6 +19,7 @@ from cobench.scenarios.ordering import (
     save_ordering,
     teachable,
 )
+from cobench.scenarios.robot import TASK, task_plans
 from cobench.tasks import load_task_definition
 
 DEFINITION = load_task_definition(TASK)

@@ -23,7 +23,7 @@ from cobench.scenarios import (
     Variation,
     run_scenario,
 )
-from cobench.scenarios.episode import task_plans
+from cobench.scenarios.robot import task_plans
 
 pytestmark = pytest.mark.slow
 

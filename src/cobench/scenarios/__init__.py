@@ -1,10 +1,17 @@
-"""The paper's figures as scenarios on the simulated workbench (issue 7).
+"""The scenario suite: the paper's figures as episodes on the simulated workbench.
 
 ``run_scenario(ScenarioConfig("fig5", seed=3))`` plays one episode: the simulated workbench,
 the task tree manager on an in-process bus, a reactive scripted human, and the robot's
 cooperative executive with the planner in the scenario's mode. It returns a
 :class:`ScenarioResult` whose ``to_dict()`` is what ``cobench run fig5 --seed 3 --json``
 prints.
+
+The parts: ``registry`` (every scenario by name), ``hooks`` and ``figures`` (what each
+scenario does), ``episode`` (the one loop that calls the hooks), ``humans`` (the scripted
+people), ``robot`` (the scenario robot's executive), ``config`` (what an episode is asked and
+what it reports), ``distributed`` (the same episode with every part its own process, in
+lockstep), ``realtime`` (the same episode paced to the wall clock, for the demo),
+``ordering``, ``hand_paths`` and ``scripted_build`` (scripted inputs for demos and tests).
 """
 
 from cobench.scenarios.config import (
@@ -17,6 +24,7 @@ from cobench.scenarios.config import (
     ScenarioResult,
     Variation,
 )
+from cobench.scenarios.registry import REGISTRY, ScenarioSpec, register, scenario
 
 
 def __getattr__(name: str) -> object:
@@ -32,11 +40,15 @@ def __getattr__(name: str) -> object:
 __all__ = [
     "CONFLICT_DISTANCE",
     "MODE_SCENARIOS",
+    "REGISTRY",
     "SCENARIOS",
     "EpisodeMetrics",
     "Policy",
     "ScenarioConfig",
     "ScenarioResult",
+    "ScenarioSpec",
     "Variation",
+    "register",
     "run_scenario",
+    "scenario",
 ]

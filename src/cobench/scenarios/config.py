@@ -19,17 +19,17 @@ from typing import Any
 import numpy as np
 
 from cobench.planning import Mode
+from cobench.scenarios.registry import REGISTRY, for_mode, scenario
 from cobench.scene.layout import BLOCK_NAMES
 
-SCENARIOS: Mapping[str, Mode] = {
-    "fig4": Mode.STUDENT,
-    "fig5": Mode.PEER,
-    "fig6": Mode.INSTRUCTOR,
-}
-"""Scenario name -> the robot's mode in it (paper Figs. 4, 5 and 6)."""
+SCENARIOS: Mapping[str, Mode] = {name: spec.mode for name, spec in REGISTRY.items()}
+"""Scenario name -> the robot's mode in it (paper Figs. 4, 5 and 6), read from the registry
+(``cobench.scenarios.registry``) when this module is loaded."""
 
-MODE_SCENARIOS: Mapping[Mode, str] = {mode: name for name, mode in SCENARIOS.items()}
-"""Mode -> the scenario that exercises it."""
+MODE_SCENARIOS: Mapping[Mode, str] = {
+    mode: for_mode(mode).name for mode in dict.fromkeys(SCENARIOS.values())
+}
+"""Mode -> the (first registered) scenario that exercises it."""
 
 BLOCK_SHIFT_LIMIT = 0.025
 """Largest block displacement (m, per axis) a sampled variation applies: the shipped skills
@@ -151,10 +151,7 @@ class ScenarioConfig:
     hand_dropout: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
-        if self.scenario not in SCENARIOS:
-            raise ValueError(
-                f"unknown scenario {self.scenario!r}: expected one of {list(SCENARIOS)}"
-            )
+        scenario(self.scenario)  # ValueError naming the suite if unknown
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
@@ -189,7 +186,7 @@ class ScenarioConfig:
     @property
     def mode(self) -> Mode:
         """The robot's mode in this scenario."""
-        return SCENARIOS[self.scenario]
+        return scenario(self.scenario).mode
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,7 +237,7 @@ class EpisodeMetrics:
 
 
 CONFLICT_DISTANCE = 0.10
-"""The hand within this distance (m) of a moving arm counts as a conflict (issue 7)."""
+"""The hand within this distance (m) of a moving arm counts as a conflict."""
 
 
 @dataclass(frozen=True, slots=True)

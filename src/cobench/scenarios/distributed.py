@@ -71,14 +71,8 @@ from cobench.runtime.tasktree.client import TaskTreeClient
 from cobench.runtime.tasktree.manager import ADJUST, GET
 from cobench.runtime.tasktree.messages import AdjustReply, GetReply
 from cobench.scenarios.config import Policy, ScenarioConfig, ScenarioResult
-from cobench.scenarios.episode import (
-    ROBOT,
-    TASK,
-    Episode,
-    plans_of,
-    robot_executive,
-    social_force_params,
-)
+from cobench.scenarios.episode import Episode
+from cobench.scenarios.robot import ROBOT, TASK, plans_of, robot_executive, social_force_params
 from cobench.scene import layout
 from cobench.scene.predicates import WorldState
 from cobench.sim.workbench import Workbench

@@ -16,26 +16,21 @@ from __future__ import annotations
 
 import math
 import tempfile
-from collections.abc import Callable, Mapping, Sequence
+import threading
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cobench.planning import Mode, RolePlanner, other_agents_force, read_task_view
-from cobench.robot.controller import ArmController
+from cobench.planning import other_agents_force
 from cobench.runtime.bus import Bus, InProcessBus
 from cobench.runtime.clock import stamp_seconds
 from cobench.runtime.executive import (
     ArmReading,
-    CooperativeExecutive,
-    ExecutiveParams,
     ExecutiveView,
-    NodePlan,
     Senses,
-    TaskTreePort,
     keyframe_positions,
-    plan_nodes,
     zero_force,
 )
 from cobench.runtime.tasktree.client import TaskTreeClient
@@ -50,28 +45,25 @@ from cobench.scenarios.config import (
     ScenarioResult,
 )
 from cobench.scenarios.humans import (
-    FIG4_LESSONS,
-    FIG6_LESSONS,
     HUMAN,
-    Instructor,
-    Partner,
     RemoteHuman,
     ScriptedHuman,
-    Student,
 )
-from cobench.scene import layout, predicates
+from cobench.scenarios.registry import scenario
+from cobench.scenarios.robot import (
+    ROBOT,
+    TASK,
+    lesson_order,
+    plans_of,
+    robot_executive,
+    social_force_params,
+)
+from cobench.scene import layout
 from cobench.sim.separation import ProximitySensor
-from cobench.sim.skill_world import BenchWorld, arm_solver
+from cobench.sim.skill_world import BenchWorld
 from cobench.sim.workbench import Workbench
-from cobench.skills.features import World, retarget
-from cobench.skills.library import shipped_library
-from cobench.socialforce import SocialForceField, SocialForceParams
-from cobench.tasks import Status, TaskTree, load_task_definition, snapshot_node
-
-ROBOT = "robot"
-"""The robot's agent id."""
-
-TASK = "construction"
+from cobench.socialforce import SocialForceField
+from cobench.tasks import load_task_definition
 
 TICK = 0.01
 """Control period (s)."""
@@ -88,83 +80,6 @@ executing is inside that skill's region."""
 
 INTRUSION_MEMORY = 1.0
 """Seconds after the robot stops executing a skill during which its region still counts."""
-
-ROBOT_START = {"fig4": 0.0, "fig5": 1.0, "fig6": 0.0}
-"""When the robot's executive starts (s): in fig5 the partner is already at the table."""
-
-
-def goal_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bool | None]:
-    """The executive's ``confirm``: whether a construction skill node's goal holds in the
-    world as ``state()`` gives it now (``None`` for a node without a predicate)."""
-    checks: dict[str, Callable[[predicates.WorldState], bool]] = {
-        "locate_blue": lambda s: predicates.block_reached(s, "right_arm", "blue_block", 0.09),
-        "push_blue": predicates.bases_joined,
-        "pickup_red": lambda s: predicates.block_lifted(s, "red_block"),
-        "place_red": predicates.red_on_top,
-    }
-
-    def confirm(node: str) -> bool | None:
-        check = checks.get(node)
-        return None if check is None else check(state())
-
-    return confirm
-
-
-def lesson_order(config: ScenarioConfig) -> tuple[str, ...] | None:
-    """What the robot teaches, in order (instructor), or its preferred order (``None``)."""
-    if config.order is None and config.mode is Mode.INSTRUCTOR:
-        return FIG6_LESSONS
-    return config.order
-
-
-def robot_executive(
-    config: ScenarioConfig,
-    tree: TaskTreePort,
-    plans: Mapping[str, NodePlan],
-    controllers: Mapping[str, ArmController],
-    world: World,
-    state: Callable[[], predicates.WorldState],
-) -> CooperativeExecutive:
-    """The scenario robot's executive, the same wherever it runs: in the episode's process
-    or as its own node (``cobench node executive``). ``state`` gives the world predicates
-    their snapshot; IK needs no simulator (:func:`arm_solver`)."""
-    planner_mode = Mode.PEER if config.policy is Policy.RANDOM else config.mode
-    params = ExecutiveParams(pause_when_stale=config.policy is not Policy.RANDOM, round_pause=1.5)
-    rest = shipped_library().load("rest")
-    return CooperativeExecutive(
-        ROBOT,
-        RolePlanner(planner_mode),
-        tree,
-        plans,
-        controllers,
-        world,
-        {arm: arm_solver(arm) for arm in layout.ARM_NAMES},
-        layout.arm_base_pose,
-        {arm: retarget(rest, arm) for arm in layout.ARM_NAMES},
-        confirm=goal_check(state),
-        order=lesson_order(config),
-        params=params,
-        seed=config.seed,
-    )
-
-
-def social_force_params(config: ScenarioConfig) -> SocialForceParams:
-    """The estimator's parameters for ``config`` (``lead = 2`` for the lead2 baseline)."""
-    return SocialForceParams(lead=2.0 if config.policy is Policy.LEAD2 else 1.0)
-
-
-def plans_of(snapshot: Mapping[str, Any]) -> dict[str, NodePlan]:
-    """How the skill nodes of a construction task snapshot run with the shipped skills."""
-    library = shipped_library()
-    view = read_task_view(snapshot)
-    skills = {leaf.skill: library.load(leaf.skill) for leaf in view.leaves.values()}
-    return plan_nodes(view, skills)
-
-
-def task_plans() -> dict[str, NodePlan]:
-    """How the construction task's skill nodes run with the shipped skills."""
-    return plans_of(TaskTree(load_task_definition(TASK)).snapshot())
-
 
 RobotFactory = Callable[["Episode"], ExecutiveView]
 """Builds an episode's robot from the episode (its bench, bus and plans): a remote one, in
@@ -221,6 +136,8 @@ class Episode:
         request_ids: Callable[[], str] | None,
     ) -> None:
         self.config = config
+        self.spec = scenario(config.scenario)
+        self.hooks = self.spec.load_hooks()
         seed = config.seed
         self.bench = bench = Workbench(seed=seed)
         for block, dx, dy in config.variation.block_shifts:
@@ -265,12 +182,8 @@ class Episode:
         self.human: ScriptedHuman
         if human == "remote":
             self.human = RemoteHuman(*human_args)
-        elif config.scenario == "fig4":
-            self.human = Instructor(*human_args, lessons=FIG4_LESSONS)
-        elif config.scenario == "fig5":
-            self.human = Partner(*human_args)
         else:
-            self.human = Student(*human_args, plans=plans)
+            self.human = self.hooks.initialize_episode(self, human_args)
         self.sensor = ProximitySensor(bench)
         self.events: list[dict[str, Any]] = []
         self.min_separation = math.inf
@@ -331,10 +244,28 @@ class Episode:
         """Whether the episode ended: completed, or out of time."""
         return self.completed_at is not None or self.bench.time >= self.config.max_time
 
-    def run(self) -> ScenarioResult:
-        """Play to the end and return the result."""
-        while self.step():
-            pass
+    def run(
+        self,
+        *,
+        stop: threading.Event | None = None,
+        after_step: Callable[[bool], None] | None = None,
+        pace: Callable[[float], None] | None = None,
+    ) -> ScenarioResult:
+        """Play to the end (or until ``stop`` is set) and return the result.
+
+        The one loop of every kind of run; they differ only in their clock and pacing. An
+        embedded run passes nothing; a recorded or live one publishes in ``after_step``
+        (called after every tick with whether the episode goes on); a live one sleeps in
+        ``pace`` (called with the simulated time, e.g. ``Pacer.wait_for``); a distributed
+        one publishes the clock and the hand from :attr:`on_tick` and :attr:`on_sample`.
+        """
+        running = True
+        while running and not (stop is not None and stop.is_set()):
+            running = self.step()
+            if after_step is not None:
+                after_step(running)
+            if pace is not None and running:
+                pace(self.bench.time)
         return self.result()
 
     def step(self) -> bool:
@@ -346,11 +277,11 @@ class Episode:
         t = stamp_seconds(bench.time)  # as every node on a bus sees it (runtime.clock)
         if self.on_tick is not None:
             self.on_tick(t)
-        self.human.update(t, self.robot)
+        self.hooks.before_step(self, t)
         self._drain_human()
         self._sample_hand(t)
         readings = self._measure(t)
-        if t >= ROBOT_START[config.scenario]:
+        if t >= self.spec.robot_start:
             force = (
                 zero_force
                 if config.policy is Policy.RANDOM
@@ -370,16 +301,17 @@ class Episode:
         self._intrusions(t)
         if not self._robot_working():
             self.idle_time += TICK
+        self.hooks.after_step(self, t)
         if t >= self._next_check:
             self._next_check = t + 0.1
-            if self._completed():
+            if self.hooks.should_terminate(self, self._snapshot()):
                 self.completed_at = t
                 self.events.append(
                     {
                         "t": round(t, 4),
                         "agent": "task_tree",
                         "type": "complete",
-                        "node": self._goal_node(),
+                        "node": self.hooks.goal_node(self),
                     }
                 )
                 self._drain_human()
@@ -470,26 +402,11 @@ class Episode:
                     }
                 )
 
-    def _goal_node(self) -> str:
-        return (
-            str(self.definition.root.id) if self.config.mode is not Mode.INSTRUCTOR else "lessons"
-        )
-
     def _snapshot(self) -> dict[str, Any]:
         """The task tree now: the manager's own, or the remote manager's."""
         if self.manager is not None:
             return self.manager.snapshot()
         return self.robot_tree.snapshot()
-
-    def _completed(self) -> bool:
-        snapshot = self._snapshot()
-        if self.config.mode is Mode.INSTRUCTOR and self.config.policy is not Policy.RANDOM:
-            return all(
-                snapshot_node(snapshot, node)["status"] == Status.DONE.value
-                for node in self.lessons
-            )
-        root_done = snapshot["root"]["status"] == Status.DONE.value
-        return root_done and predicates.construction_done(self.bench.state())
 
     def result(self) -> ScenarioResult:
         """What happened so far (the whole episode once :attr:`finished`)."""
@@ -504,12 +421,12 @@ class Episode:
             protective_stops=self.protective_stops,
             idle_time=round(self.idle_time, 4),
             min_separation=self.min_separation,
-            guided=_guided(events) if self.config.scenario == "fig4" else None,
+            **self.hooks.metrics(self, events),
             skills_run=sum(
                 1 for e in events if e["type"] in ("skill_start", "stage") and e["agent"] == ROBOT
             ),
         )
-        learned = tuple(self.robot.done_order) if self.config.mode is Mode.STUDENT else ()
+        learned = self.hooks.learned_order(self)
         return ScenarioResult(
             config=self.config,
             completed=completed,
@@ -519,19 +436,6 @@ class Episode:
             metrics=metrics,
             learned_order=learned,
         )
-
-
-def _guided(events: list[dict[str, Any]]) -> float | None:
-    """The fraction of the robot's skill starts that started the skill last gestured at."""
-    last: str | None = None
-    followed = started = 0
-    for event in events:
-        if event["type"] == "gesture" and event["agent"] == HUMAN:
-            last = event["node"]
-        elif event["type"] == "skill_start" and event["agent"] == ROBOT:
-            started += 1
-            followed += event["node"] == last
-    return followed / started if started else None
 
 
 def run_scenario(config: ScenarioConfig, *, record: str | Path | None = None) -> ScenarioResult:
@@ -574,12 +478,11 @@ def _run_recorded(config: ScenarioConfig, path: str | Path) -> ScenarioResult:
                 episodes.append(episode)
                 try:
                     publisher = EpisodePublisher(episode, bus, observations=True)
-                    running = True
-                    while running:
-                        running = episode.step()
-                        publisher.publish(force=not running)
+                    result = episode.run(
+                        after_step=lambda going: publisher.publish(force=not going)
+                    )
                     publisher.close()
-                    return episode.result()
+                    return result
                 finally:
                     episode.close()
         finally:

@@ -55,7 +55,8 @@ from cobench.runtime.recording.topics import (
     is_lossy,
 )
 from cobench.scenarios.config import MODE_SCENARIOS, SCENARIOS, Policy, ScenarioConfig
-from cobench.scenarios.episode import TASK, Episode
+from cobench.scenarios.episode import Episode
+from cobench.scenarios.robot import TASK
 from cobench.scene import layout
 
 __all__ = [

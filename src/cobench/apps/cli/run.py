@@ -89,7 +89,7 @@ def add_parser(commands: Any) -> None:
 def _order(args: argparse.Namespace) -> tuple[str, ...] | None:
     if args.order is None:
         return None
-    from cobench.scenarios.episode import TASK, task_plans
+    from cobench.scenarios.robot import TASK, task_plans
     from cobench.tasks import load_task_definition
 
     definition = load_task_definition(TASK)
@@ -108,7 +108,8 @@ def _order(args: argparse.Namespace) -> tuple[str, ...] | None:
 
 def main(args: argparse.Namespace) -> int:
     """Run the scenario; print the result; keep a learned ordering."""
-    from cobench.scenarios.episode import TASK, run_scenario
+    from cobench.scenarios.episode import run_scenario
+    from cobench.scenarios.robot import TASK
 
     if args.order is not None and args.scenario != "fig6":
         print("cobench run: --order applies to fig6 (the instructor) only", file=sys.stderr)

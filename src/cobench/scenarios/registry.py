@@ -1,0 +1,111 @@
+"""The scenario suite's registry: every scenario by name, the robot's mode in it and where its
+hooks live.
+
+The registry is cheap to import (no simulator): the CLI's choices, the node kinds' arguments
+and :class:`~cobench.scenarios.config.ScenarioConfig`'s check read it. An entry names its hooks
+(a :class:`~cobench.scenarios.hooks.ScenarioHooks` subclass) as ``"module:Class"``, loaded only
+when an episode is built, so a lab adds a scenario of its own with :func:`register` and a module
+of its own without touching this one.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import TYPE_CHECKING
+
+from cobench.planning import Mode
+
+if TYPE_CHECKING:
+    from cobench.scenarios.hooks import ScenarioHooks
+
+
+@dataclass(frozen=True, slots=True)
+class ScenarioSpec:
+    """One scenario of the suite.
+
+    Attributes:
+        name: what ``cobench run NAME`` takes.
+        mode: the robot's mode (the planner's behaviour) in it.
+        robot_start: simulated seconds before the robot's executive starts (in fig5 the
+            partner is already at the table when the robot joins).
+        hooks: ``"module:Class"`` of the scenario's :class:`ScenarioHooks`.
+        summary: one line for people.
+    """
+
+    name: str
+    mode: Mode
+    robot_start: float
+    hooks: str
+    summary: str
+
+    def load_hooks(self) -> ScenarioHooks:
+        """A fresh instance of the scenario's hooks (imports their module: the simulator)."""
+        module, _, attribute = self.hooks.partition(":")
+        hooks: ScenarioHooks = getattr(importlib.import_module(module), attribute)(self)
+        return hooks
+
+
+_REGISTRY: dict[str, ScenarioSpec] = {}
+
+REGISTRY: Mapping[str, ScenarioSpec] = MappingProxyType(_REGISTRY)
+"""Every registered scenario by name, in registration order (read-only)."""
+
+
+def register(spec: ScenarioSpec) -> ScenarioSpec:
+    """Add ``spec`` to the suite; ``ValueError`` if its name is taken or malformed."""
+    if not spec.name or not spec.name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"a scenario's name must be letters, digits, - or _, got {spec.name!r}")
+    if spec.name in _REGISTRY:
+        raise ValueError(f"scenario {spec.name!r} is registered already")
+    if ":" not in spec.hooks:
+        raise ValueError(f"hooks must be 'module:Class', got {spec.hooks!r}")
+    _REGISTRY[spec.name] = spec
+    return spec
+
+
+def scenario(name: str) -> ScenarioSpec:
+    """The scenario called ``name``; ``ValueError`` listing the suite if there is none."""
+    spec = _REGISTRY.get(name)
+    if spec is None:
+        raise ValueError(f"unknown scenario {name!r}: expected one of {list(_REGISTRY)}")
+    return spec
+
+
+def for_mode(mode: Mode) -> ScenarioSpec:
+    """The first scenario that exercises ``mode``."""
+    for spec in _REGISTRY.values():
+        if spec.mode is mode:
+            return spec
+    raise ValueError(f"no scenario exercises the {mode.value} mode")
+
+
+register(
+    ScenarioSpec(
+        "fig4",
+        Mode.STUDENT,
+        0.0,
+        "cobench.scenarios.figures:StudentScenario",
+        "the robot as a student led by gestures (paper Fig. 4)",
+    )
+)
+register(
+    ScenarioSpec(
+        "fig5",
+        Mode.PEER,
+        1.0,
+        "cobench.scenarios.figures:PeerScenario",
+        "the robot and the human as peers (paper Fig. 5)",
+    )
+)
+register(
+    ScenarioSpec(
+        "fig6",
+        Mode.INSTRUCTOR,
+        0.0,
+        "cobench.scenarios.figures:InstructorScenario",
+        "the robot teaching in staged demonstrations (paper Fig. 6)",
+    )
+)

@@ -1,0 +1,105 @@
+"""The scenario robot, the same wherever it runs: in the episode's process or as its own node
+(``cobench node executive``): its cooperative executive on the shipped skills, the goal checks
+it confirms skills with, and its social force estimator's parameters."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from cobench.planning import Mode, RolePlanner, read_task_view
+from cobench.robot.controller import ArmController
+from cobench.runtime.executive import (
+    CooperativeExecutive,
+    ExecutiveParams,
+    NodePlan,
+    TaskTreePort,
+    plan_nodes,
+)
+from cobench.scenarios.config import Policy, ScenarioConfig
+from cobench.scenarios.humans import FIG6_LESSONS
+from cobench.scene import layout, predicates
+from cobench.sim.skill_world import arm_solver
+from cobench.skills.features import World, retarget
+from cobench.skills.library import shipped_library
+from cobench.socialforce import SocialForceParams
+from cobench.tasks import TaskTree, load_task_definition
+
+ROBOT = "robot"
+"""The robot's agent id."""
+
+TASK = "construction"
+"""The task every scenario of the suite builds."""
+
+
+def goal_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bool | None]:
+    """The executive's ``confirm``: whether a construction skill node's goal holds in the
+    world as ``state()`` gives it now (``None`` for a node without a predicate)."""
+    checks: dict[str, Callable[[predicates.WorldState], bool]] = {
+        "locate_blue": lambda s: predicates.block_reached(s, "right_arm", "blue_block", 0.09),
+        "push_blue": predicates.bases_joined,
+        "pickup_red": lambda s: predicates.block_lifted(s, "red_block"),
+        "place_red": predicates.red_on_top,
+    }
+
+    def confirm(node: str) -> bool | None:
+        check = checks.get(node)
+        return None if check is None else check(state())
+
+    return confirm
+
+
+def lesson_order(config: ScenarioConfig) -> tuple[str, ...] | None:
+    """What the robot teaches, in order (instructor), or its preferred order (``None``)."""
+    if config.order is None and config.mode is Mode.INSTRUCTOR:
+        return FIG6_LESSONS
+    return config.order
+
+
+def robot_executive(
+    config: ScenarioConfig,
+    tree: TaskTreePort,
+    plans: Mapping[str, NodePlan],
+    controllers: Mapping[str, ArmController],
+    world: World,
+    state: Callable[[], predicates.WorldState],
+) -> CooperativeExecutive:
+    """The scenario robot's executive, the same wherever it runs: in the episode's process
+    or as its own node (``cobench node executive``). ``state`` gives the world predicates
+    their snapshot; IK needs no simulator (:func:`arm_solver`)."""
+    planner_mode = Mode.PEER if config.policy is Policy.RANDOM else config.mode
+    params = ExecutiveParams(pause_when_stale=config.policy is not Policy.RANDOM, round_pause=1.5)
+    rest = shipped_library().load("rest")
+    return CooperativeExecutive(
+        ROBOT,
+        RolePlanner(planner_mode),
+        tree,
+        plans,
+        controllers,
+        world,
+        {arm: arm_solver(arm) for arm in layout.ARM_NAMES},
+        layout.arm_base_pose,
+        {arm: retarget(rest, arm) for arm in layout.ARM_NAMES},
+        confirm=goal_check(state),
+        order=lesson_order(config),
+        params=params,
+        seed=config.seed,
+    )
+
+
+def social_force_params(config: ScenarioConfig) -> SocialForceParams:
+    """The estimator's parameters for ``config`` (``lead = 2`` for the lead2 baseline)."""
+    return SocialForceParams(lead=2.0 if config.policy is Policy.LEAD2 else 1.0)
+
+
+def plans_of(snapshot: Mapping[str, Any]) -> dict[str, NodePlan]:
+    """How the skill nodes of a construction task snapshot run with the shipped skills."""
+    library = shipped_library()
+    view = read_task_view(snapshot)
+    skills = {leaf.skill: library.load(leaf.skill) for leaf in view.leaves.values()}
+    return plan_nodes(view, skills)
+
+
+def task_plans() -> dict[str, NodePlan]:
+    """How the construction task's skill nodes run with the shipped skills."""
+    return plans_of(TaskTree(load_task_definition(TASK)).snapshot())
