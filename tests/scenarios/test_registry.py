@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -95,7 +96,7 @@ def test_an_episode_calls_a_registered_scenarios_hooks_in_order(
     assert ticks[:4] == ["before_step", "after_step", "before_step", "after_step"]
     checks = [t for name, t in CALLS if name == "should_terminate"]
     assert len(checks) >= 5
-    assert all(0.09 < b - a < 0.11 for a, b in zip(checks, checks[1:], strict=False))
+    assert all(0.09 < b - a < 0.11 for a, b in itertools.pairwise(checks))
     assert result.completed
     assert result.metrics.guided == 0.25
     assert result.events[-1]["type"] == "complete"

@@ -272,8 +272,8 @@ def test_dragging_the_hand_into_the_robots_skill_makes_it_abort(
     start_demo: DemoFactory, open_tab: OpenTab, tmp_path: Path
 ) -> None:
     server = start_demo(mode="peer", human="remote")
-    assert server.live is not None
-    episode = server.live.episode
+    assert server.realtime is not None
+    episode = server.realtime.episode
     tab = open_tab(server.url + "workbench")
     page = tab.page
     wait_connected(tab)

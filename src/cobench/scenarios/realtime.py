@@ -1,7 +1,8 @@
-"""The live demo: one scenario episode stepped in real time, published on the bus.
+"""A real-time episode: one scenario episode paced to the wall clock, published on the bus.
 
-``LiveDemo`` runs an :class:`~cobench.scenarios.episode.Episode` in a thread,
-paced to the wall clock (``speed`` times real time), and publishes what the UI shows
+``RealTimeEpisode`` (what ``cobench demo`` plays) runs an
+:class:`~cobench.scenarios.episode.Episode` in a thread, paced to the wall clock (``speed``
+times real time), and publishes what the UI shows
 (:class:`~cobench.runtime.recording.publisher.EpisodePublisher`, shared with a recorded
 ``cobench run``):
 
@@ -27,7 +28,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +36,7 @@ from cobench.planning import Mode
 from cobench.runtime.bus import Bus, Subscription
 from cobench.runtime.codec import MessageError, decode
 from cobench.runtime.nodes.messages import HAND_TOPIC
+from cobench.runtime.pacing import Pacer
 from cobench.runtime.recording import McapRecorder
 from cobench.runtime.recording.publisher import (
     KINECT_PERIOD,
@@ -71,8 +72,8 @@ __all__ = [
     "OBSERVATION_TOPIC",
     "STATE_PERIOD",
     "WORKBENCH_TOPIC",
-    "LiveDemo",
-    "LiveOptions",
+    "RealTimeEpisode",
+    "RealTimeOptions",
     "demo_database",
     "layout_message",
 ]
@@ -81,8 +82,8 @@ log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
-class LiveOptions:
-    """What the live demo plays.
+class RealTimeOptions:
+    """What the real-time episode plays.
 
     Attributes:
         mode: the robot's mode (student, peer, instructor).
@@ -138,7 +139,7 @@ def layout_message() -> dict[str, Any]:
     }
 
 
-class LiveDemo:
+class RealTimeEpisode:
     """Steps an episode in real time on ``bus`` and publishes it (see the module doc).
 
     ``record``: an MCAP file to record every topic of the episode to, in simulated time
@@ -147,7 +148,7 @@ class LiveDemo:
     """
 
     def __init__(
-        self, options: LiveOptions, bus: Bus, database: Path, record: Path | None = None
+        self, options: RealTimeOptions, bus: Bus, database: Path, record: Path | None = None
     ) -> None:
         self.options = options
         self.bus = bus
@@ -197,11 +198,11 @@ class LiveDemo:
 
     # -- lifecycle ----------------------------------------------------------------------
 
-    def start(self) -> LiveDemo:
+    def start(self) -> RealTimeEpisode:
         """Start stepping (in a thread) and listening for hand commands."""
         if self.options.human == "remote":
             self._subscriptions.append(self.bus.subscribe(HAND_COMMAND_TOPIC, self._on_hand))
-        self._thread = threading.Thread(target=self._loop, name="cobench-live", daemon=True)
+        self._thread = threading.Thread(target=self._loop, name="cobench-realtime", daemon=True)
         self._thread.start()
         return self
 
@@ -222,7 +223,7 @@ class LiveDemo:
                 summary = self.recorder.close()
                 log.info("recorded %d messages in %s", summary.messages, summary.path)
 
-    def __enter__(self) -> LiveDemo:
+    def __enter__(self) -> RealTimeEpisode:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -242,24 +243,19 @@ class LiveDemo:
     # -- the loop -----------------------------------------------------------------------
 
     def _loop(self) -> None:
-        episode = self.episode
-        start_wall = time.monotonic()
-        start_sim = episode.bench.time
+        """The episode's loop (:meth:`Episode.run`) paced to the wall clock; once it has
+        ended, its final state is published again every 0.2 s for pages that join late."""
         try:
+            self.episode.run(
+                stop=self._stop,
+                after_step=lambda going: self.publisher.publish(),
+                pace=Pacer(self.options.speed, self._stop).wait_for,
+            )
             while not self._stop.is_set():
-                if episode.finished:
-                    self.publisher.publish(force=True)
-                    self._stop.wait(0.2)
-                    continue
-                episode.step()
-                self.publisher.publish()
-                ahead = (episode.bench.time - start_sim) / self.options.speed - (
-                    time.monotonic() - start_wall
-                )
-                if ahead > 0:
-                    self._stop.wait(ahead)
+                self.publisher.publish(force=True)
+                self._stop.wait(0.2)
         except BaseException as error:  # report it; the web page shows the last state
-            log.exception("the live episode stopped")
+            log.exception("the real-time episode stopped")
             self.error = error
 
     def workbench_state(self) -> dict[str, Any]:

@@ -77,7 +77,7 @@ def run_demo(args: argparse.Namespace) -> int:
             print(f"cobench demo: {error}", file=sys.stderr)
             return 2
         try:
-            what = "the tablet" if options.task else f"{options.live.scenario} ({options.mode})"
+            what = "the tablet" if options.task else f"{options.realtime.scenario} ({options.mode})"
             print(f"cobench demo: {what} at {server.url}", flush=True)
             print(f"cobench demo: rosbridge at {server.rosbridge_url}", flush=True)
             print("cobench demo: Ctrl-C to stop", flush=True)
@@ -86,9 +86,9 @@ def run_demo(args: argparse.Namespace) -> int:
 
                 webbrowser.open(server.url + "workbench")
             while not stop.wait(0.5):
-                if server.live is not None and server.live.error is not None:
+                if server.realtime is not None and server.realtime.error is not None:
                     print(
-                        f"cobench demo: the simulation stopped: {server.live.error}",
+                        f"cobench demo: the simulation stopped: {server.realtime.error}",
                         file=sys.stderr,
                     )
                     return 1

@@ -18,10 +18,12 @@ def _demo(args: argparse.Namespace) -> int:
     fancy = tty and not args.plain
     try:
         if args.view == "hand":
-            from cobench.apps.views.hand_force import LiveViewOptions, run
+            from cobench.apps.views.hand_force import HandForceViewOptions, run
 
             run(
-                LiveViewOptions(args.seed, args.speed, loops=args.loops, color=fancy, animate=fancy)
+                HandForceViewOptions(
+                    args.seed, args.speed, loops=args.loops, color=fancy, animate=fancy
+                )
             )
             return 0
         from cobench.apps.views.workbench import WorkbenchViewOptions

@@ -26,7 +26,7 @@ SAMPLE_RATE = 30.0
 
 
 @dataclass(frozen=True, slots=True)
-class LiveViewOptions:
+class HandForceViewOptions:
     """How the live view runs: ``speed`` 1 is real time, 0 as fast as possible."""
 
     seed: int = 0
@@ -100,7 +100,7 @@ def describe(frame: Frame, columns: int = 92, color: bool = False) -> str:
 
 
 def run(
-    options: LiveViewOptions,
+    options: HandForceViewOptions,
     stream: TextIO = sys.stdout,
     params: SocialForceParams = SocialForceParams(),
     sleep: Callable[[float], None] = time.sleep,

@@ -3,7 +3,7 @@
 ``DemoServer`` puts on one in-process bus: the task tree manager (its SQLite file in the
 per-user data directory), the simulated workbench playing a scenario in real time with the
 planner in the chosen mode and the scripted human or a person at the browser
-(:class:`~cobench.scenarios.realtime.LiveDemo`), the skill-
+(:class:`~cobench.scenarios.realtime.RealTimeEpisode`), the skill-
 training service on a bench of its own, the
 rosbridge v2 gateway (``ws://127.0.0.1:9090/``) and the pages (``http://127.0.0.1:8080/``).
 With ``task`` set it runs the tablet alone: the manager for that task, the gateway and the
@@ -22,7 +22,12 @@ from typing import Any
 from cobench.runtime.bus import InProcessBus
 from cobench.runtime.tasktree.manager import TaskTreeManager
 from cobench.runtime.tasktree.store import TaskStore
-from cobench.scenarios.realtime import LiveDemo, LiveOptions, demo_database, layout_message
+from cobench.scenarios.realtime import (
+    RealTimeEpisode,
+    RealTimeOptions,
+    demo_database,
+    layout_message,
+)
 from cobench.tasks import load_task_definition
 
 log = logging.getLogger(__name__)
@@ -45,7 +50,7 @@ class DemoOptions:
     """What ``cobench demo`` runs.
 
     Attributes:
-        mode, scenario, human, seed, speed: the live episode (see :class:`LiveOptions`).
+        mode, scenario, human, seed, speed: the real-time episode (see :class:`RealTimeOptions`).
         port: the UI's port (0: any free one).
         rosbridge_port: the rosbridge WebSocket's port (0: any free one).
         database: the task tree manager's SQLite file (default: the per-user data
@@ -56,7 +61,7 @@ class DemoOptions:
             was and its event log stays whole.
         library: the skill library the training page saves to (default: the per-user one).
         kinect: publish the virtual Kinect's point cloud.
-        record: an MCAP file to record the live episode's topics to (not with ``task``).
+        record: an MCAP file to record the real-time episode's topics to (not with ``task``).
     """
 
     mode: str = "peer"
@@ -71,14 +76,14 @@ class DemoOptions:
     library: Path | None = None
     kinect: bool = True
     record: Path | None = None
-    live: LiveOptions = field(init=False)
+    realtime: RealTimeOptions = field(init=False)
 
     def __post_init__(self) -> None:
         for name in ("port", "rosbridge_port"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 65535:
                 raise ValueError(f"{name} must be a port number (0-65535), got {value!r}")
-        options = LiveOptions(
+        options = RealTimeOptions(
             mode=self.mode,
             scenario=self.scenario,
             human=self.human,
@@ -86,7 +91,7 @@ class DemoOptions:
             speed=self.speed,
             kinect=self.kinect,
         )
-        object.__setattr__(self, "live", options)
+        object.__setattr__(self, "realtime", options)
         if self.record is not None:
             if self.task is not None:
                 raise ValueError("record applies to the simulated demo, not to a task's tablet")
@@ -104,7 +109,7 @@ class DemoServer:
     def __init__(self, options: DemoOptions) -> None:
         self.options = options
         self.bus = InProcessBus()
-        self.live: LiveDemo | None = None
+        self.realtime: RealTimeEpisode | None = None
         self.manager: TaskTreeManager | None = None
         self._store: TaskStore | None = None
         self._parts: list[Any] = []
@@ -177,10 +182,12 @@ class DemoServer:
             mode = scenario = human = None
         else:
             database = options.database or demo_database()
-            self.live = LiveDemo(options.live, self.bus, database, record=options.record)
-            self.live.start()
-            mode = options.live.mode
-            scenario, human = options.live.scenario, options.live.human
+            self.realtime = RealTimeEpisode(
+                options.realtime, self.bus, database, record=options.record
+            )
+            self.realtime.start()
+            mode = options.realtime.mode
+            scenario, human = options.realtime.scenario, options.realtime.human
         settings = AppSettings(
             rosbridge_port=self.rosbridge.port,
             mode=mode,
@@ -229,7 +236,7 @@ class DemoServer:
         and the others still run."""
         steps: list[tuple[str, Any]] = [("the UI server", self._stop_ui)]
         for what, part, action in (
-            ("the live episode", self.live, "stop"),
+            ("the real-time episode", self.realtime, "stop"),
             ("the task tree manager", self.manager, "stop"),
             ("the task store", self._store, "close"),
             ("the training service", self.training, "close"),
@@ -244,7 +251,7 @@ class DemoServer:
                 step()
             except Exception:
                 log.exception("cobench demo: could not stop %s", what)
-        self.live = self.manager = self._store = self.training = self.rosbridge = None
+        self.realtime = self.manager = self._store = self.training = self.rosbridge = None
         self._parts = []
 
     def _stop_ui(self) -> None:

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from cobench.apps.views.hand_force import LiveViewOptions, frames, run
+from cobench.apps.views.hand_force import HandForceViewOptions, frames, run
 from cobench.scenarios.hand_paths import LANDMARKS, construction_gestures
 from cobench.socialforce import SocialForceParams
 
@@ -26,7 +26,7 @@ def test_force_follows_the_gesture_from_blue_to_red() -> None:
 
 def test_run_is_deterministic_and_never_sleeps_at_speed_zero() -> None:
     slept: list[float] = []
-    options = LiveViewOptions(seed=5, speed=0.0, color=False, animate=False)
+    options = HandForceViewOptions(seed=5, speed=0.0, color=False, animate=False)
     first = io.StringIO()
     run(options, first, sleep=slept.append)
     second = io.StringIO()
@@ -38,7 +38,7 @@ def test_run_is_deterministic_and_never_sleeps_at_speed_zero() -> None:
 
 def test_real_time_playback_sleeps_for_the_length_of_the_motion() -> None:
     slept: list[float] = []
-    options = LiveViewOptions(speed=2.0, color=False, animate=False)
+    options = HandForceViewOptions(speed=2.0, color=False, animate=False)
     shown = run(options, io.StringIO(), sleep=slept.append)
     assert sum(slept) == pytest.approx(shown[-1].t / 2.0)
 
