@@ -1,4 +1,4 @@
-"""Social force: evaluation throughput, rasterization and streaming cost (issue 2 targets).
+"""Social force: evaluation throughput, rasterization and streaming cost against their targets.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_socialforce.py``.
 """

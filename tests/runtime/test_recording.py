@@ -1,4 +1,4 @@
-"""The MCAP recorder (issue 9, deliverable 3): ROS 2 CDR where a standard type fits, JSON
+"""The MCAP recorder: ROS 2 CDR where a standard type fits, JSON
 elsewhere, files the ``mcap`` readers and ``rosbags`` open, thread-safe and bounded, clear
 errors on bad paths; and the observation record that replay rebuilds the force from."""
 

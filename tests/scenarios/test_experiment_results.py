@@ -1,4 +1,4 @@
-"""What the experiments must show (issue 7, deliverable 4), on the real scenarios."""
+"""What the experiments must show, on the real scenarios."""
 
 from __future__ import annotations
 

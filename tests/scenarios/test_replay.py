@@ -1,4 +1,4 @@
-"""Recording a scenario and replaying it (issue 9, deliverable 3): ``cobench run --record``
+"""Recording a scenario and replaying it: ``cobench run --record``
 writes every topic of the episode to MCAP (the ``mcap`` readers and ``rosbags`` open it), the
 result is the same as without recording, and ``cobench replay`` makes every recorded decision
 again, exactly; a changed decision or a bad file is reported."""

@@ -1,4 +1,4 @@
-"""The paper's figures, end to end on the simulated workbench (issue 7, deliverable 3).
+"""The paper's figures, end to end on the simulated workbench.
 
 Each test runs whole episodes: MuJoCo, the task tree manager on the in-process bus, the
 scripted human and the cooperative executive. Several seeds each, with the episode's human

@@ -1,4 +1,4 @@
-"""The construction task done by script on the simulated workbench (no planner yet).
+"""The construction task done by script on the simulated workbench, without the planner.
 
 The human pushes the blue base against the green one; the left arm picks up the red top piece
 and places it across them. Used by the demo and as a known-good reference for tests.

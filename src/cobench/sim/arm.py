@@ -10,7 +10,7 @@ track it at every physics step, with velocity feed-forward.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,8 +20,18 @@ from cobench.robot.controller import validate_gripper_command, validate_joint_co
 from cobench.robot.youbot import YOUBOT_ARM, ArmSpec
 from cobench.scene import layout
 
-if TYPE_CHECKING:
-    from cobench.sim.workbench import Workbench
+
+class Physics(Protocol):
+    """What an arm needs of the simulation it lives in (a ``Workbench`` is one): the MuJoCo
+    module, model and data, and the simulated time."""
+
+    mujoco: Any
+    model: Any
+    data: Any
+
+    @property
+    def time(self) -> float: ...
+
 
 FloatArray = NDArray[np.float64]
 
@@ -35,7 +45,7 @@ SETTLED_SPEED = 0.02
 class SimArmController:
     """``ArmController`` of one simulated arm. Created by ``Workbench.arm(name)``."""
 
-    def __init__(self, bench: Workbench, name: str, arm: ArmSpec = YOUBOT_ARM) -> None:
+    def __init__(self, bench: Physics, name: str, arm: ArmSpec = YOUBOT_ARM) -> None:
         mujoco = bench.mujoco
         self.bench = bench
         self.name = name

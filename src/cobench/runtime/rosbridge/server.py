@@ -19,10 +19,10 @@ import hmac
 import logging
 import socket
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from http import HTTPStatus
-from typing import TYPE_CHECKING
+from typing import Protocol
 from urllib.parse import parse_qs, urlsplit
 
 from websockets.asyncio.server import Server, ServerConnection, serve
@@ -33,8 +33,22 @@ from websockets.http11 import Request, Response
 from cobench.runtime.endpoints import EndpointError, check_token, is_loopback
 from cobench.runtime.rosbridge.session import ClientSession
 
-if TYPE_CHECKING:
-    from cobench.runtime.rosbridge.gateway import RosbridgeGateway
+
+class Gateway(Protocol):
+    """What the server needs of the gateway it serves (``RosbridgeGateway`` is one): a session
+    per connection, the messages of each, and whether it has closed."""
+
+    max_message_bytes: int
+
+    @property
+    def closed(self) -> bool: ...
+
+    def connect(self, wake: Callable[[], None], *, peer: str = "") -> ClientSession: ...
+
+    def receive(self, session: ClientSession, data: str | bytes) -> None: ...
+
+    def disconnect(self, session: ClientSession) -> None: ...
+
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +70,7 @@ class _Connection:
 
 
 class RosbridgeServer:
-    """Serves a ``RosbridgeGateway`` over WebSocket at the root path, in a background thread.
+    """Serves a ``Gateway`` over WebSocket at the root path, in a background thread.
 
     Use it as a context manager (``with`` or ``async with``), or ``start()`` / ``stop()``.
 
@@ -85,7 +99,7 @@ class RosbridgeServer:
 
     def __init__(
         self,
-        gateway: RosbridgeGateway,
+        gateway: Gateway,
         *,
         host: str = DEFAULT_HOST,
         port: int = DEFAULT_PORT,
@@ -343,7 +357,7 @@ class RosbridgeServer:
 
 
 def serve_rosbridge(
-    gateway: RosbridgeGateway,
+    gateway: Gateway,
     host: str = DEFAULT_HOST,
     port: int = DEFAULT_PORT,
     *,
