@@ -40,7 +40,7 @@ PINGS = 150
 RATE = 30.0
 """Hand samples (and pings) a second."""
 TARGET_P99 = 0.020
-NODE = [sys.executable, "-m", "cobench.runtime.nodes.commands"]
+NODE = [sys.executable, "-m", "cobench", "node"]
 START = (0.0, -0.33)
 """Where each trial's hand starts: the human's side of the table."""
 

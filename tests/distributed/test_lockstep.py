@@ -182,8 +182,15 @@ def test_a_lockstep_episode_recorded_from_the_bus_replays_every_decision(
 
 
 def test_the_node_kinds_offer_every_scenario_and_policy() -> None:
-    from cobench.scenarios.config import SCENARIOS, Policy
-    from cobench.scenarios.node_kinds import POLICY_NAMES, SCENARIO_NAMES
+    import argparse
 
-    assert tuple(SCENARIOS) == SCENARIO_NAMES
-    assert tuple(p.value for p in Policy) == POLICY_NAMES
+    from cobench.apps.cli.node import configure
+    from cobench.scenarios.config import SCENARIOS, Policy
+
+    parser = argparse.ArgumentParser(prog="cobench node")
+    configure(parser)
+    for kind in ("sim", "executive"):
+        for name in SCENARIOS:
+            for policy in Policy:
+                args = parser.parse_args([kind, name, "--policy", policy.value])
+                assert (args.scenario, args.policy) == (name, policy.value)

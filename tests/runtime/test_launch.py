@@ -25,10 +25,10 @@ import pytest
 import yaml
 from prochelpers import free_port, wait_for
 
+from cobench.apps.cli.launch import node_kinds
 from cobench.runtime.bus import ServiceUnavailableError
 from cobench.runtime.codec import encode
-from cobench.runtime.launch import (
-    NODE_MODULE,
+from cobench.runtime.launch.spec import (
     Backoff,
     LaunchError,
     Restart,
@@ -40,7 +40,8 @@ from cobench.runtime.nodes.messages import HandPosition, Header, Point, Time
 from cobench.runtime.tasktree import TaskTreeClient
 from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
 
-LAUNCH = [sys.executable, "-m", "cobench.runtime.launch"]
+LAUNCH = [sys.executable, "-m", "cobench", "launch"]
+KINDS = node_kinds()
 TOKEN = "s3cret-token-for-launch"
 
 
@@ -70,13 +71,15 @@ def test_a_valid_file_resolves_every_command() -> None:
             endpoint="tcp/127.0.0.1:7500",
             stop_timeout=2,
             backoff={"initial": 0.1, "maximum": 1},
-        )
+        ),
+        kinds=KINDS,
     )
     tm, plan, echo, cli = spec.nodes
     assert tm.argv == (
         sys.executable,
         "-m",
-        NODE_MODULE,
+        "cobench",
+        "node",
         "taskmanager",
         "--task",
         "construction",
@@ -145,16 +148,16 @@ BAD: list[tuple[str, Any, str]] = [
 @pytest.mark.parametrize(("what", "document", "message"), BAD, ids=[b[0] for b in BAD])
 def test_a_bad_file_is_refused_with_a_message(what: str, document: Any, message: str) -> None:
     with pytest.raises(LaunchError) as error:
-        parse_launch(document, source="bad.yaml")
+        parse_launch(document, kinds=KINDS, source="bad.yaml")
     assert message in str(error.value), str(error.value)
     assert str(error.value).startswith("bad.yaml")
 
 
 def test_a_token_makes_a_lan_endpoint_acceptable() -> None:
-    spec = parse_launch(doc(TM, endpoint="tcp/0.0.0.0:7447"), token=TOKEN)
+    spec = parse_launch(doc(TM, endpoint="tcp/0.0.0.0:7447"), kinds=KINDS, token=TOKEN)
     assert spec.token == TOKEN
     assert "tcp/0.0.0.0:0" in spec.nodes[0].argv  # the nodes listen where the seed does
-    file_token = parse_launch(doc(TM, token=TOKEN + "-file"), token=TOKEN)
+    file_token = parse_launch(doc(TM, token=TOKEN + "-file"), kinds=KINDS, token=TOKEN)
     assert file_token.token == TOKEN + "-file"
 
 
@@ -167,7 +170,7 @@ def test_backoff_doubles_from_half_a_second_to_ten() -> None:
 
 def test_the_shipped_workbench_file_is_valid() -> None:
     assert "workbench" in shipped_launch_files()
-    spec = load_launch("workbench")
+    spec = load_launch("workbench", kinds=KINDS)
     kinds = {node.kind for node in spec.nodes}
     assert kinds == {"taskmanager", "hand-tracker", "social-force", "planner", "gateway"}
     assert spec.endpoint == "tcp/127.0.0.1:7447"
@@ -182,7 +185,7 @@ def test_check_prints_the_commands_and_a_bad_file_starts_nothing(tmp_path: Path)
     )
     assert result.returncode == 0, result.stderr
     assert result.stdout.startswith("tm (on-failure): ")
-    assert f"-m {NODE_MODULE} taskmanager" in result.stdout
+    assert "-m cobench node taskmanager" in result.stdout
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump(doc(TM, {"name": "tm", "kind": "planner"})))
     result = subprocess.run([*LAUNCH, str(bad)], capture_output=True, text=True, timeout=60)
@@ -512,10 +515,10 @@ def test_kill_9_of_supervised_nodes_restarts_them_and_they_serve_again(
 def test_the_commands_register_on_a_cobench_style_parser(tmp_path: Path) -> None:
     import argparse
 
-    from cobench.runtime.launch import add_parser as add_launch
-    from cobench.runtime.launch import run_launch
-    from cobench.runtime.nodes.commands import add_parser as add_node
-    from cobench.runtime.nodes.commands import run_planner
+    from cobench.apps.cli.launch import add_parser as add_launch
+    from cobench.apps.cli.launch import run_launch
+    from cobench.apps.cli.node import add_parser as add_node
+    from cobench.apps.cli.node import run_planner
 
     parser = argparse.ArgumentParser(prog="cobench")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")

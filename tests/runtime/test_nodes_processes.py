@@ -29,7 +29,7 @@ from cobench.runtime.tasktree import TaskTreeClient
 from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
 
 TOKEN = "s3cret-token-for-node-tests"
-NODE = [sys.executable, "-m", "cobench.runtime.nodes.commands"]
+NODE = [sys.executable, "-m", "cobench", "node"]
 KINDS = ("taskmanager", "social-force", "hand-tracker", "gateway", "planner")
 
 

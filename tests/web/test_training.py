@@ -16,7 +16,8 @@ import pytest
 from cobench.robot.youbot import YOUBOT_ARM
 from cobench.runtime.bus import InProcessBus, ServiceUnavailableError
 from cobench.runtime.codec import decode, encode
-from cobench.runtime.training.service import STATE_TOPIC, TrainingService
+from cobench.runtime.training.names import STATE_TOPIC
+from cobench.runtime.training.service import TrainingService
 from cobench.skills.executor import staged_demonstration
 from cobench.skills.features import arm_features
 from cobench.skills.library import SkillLibrary, shipped_library, skill_to_dict

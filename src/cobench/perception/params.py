@@ -9,9 +9,10 @@ glove under real light needs its own range: see docs/perception.md for how to me
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Literal, get_args
+
+from cobench.validation import is_finite_number, positive
 
 TablePlane = Literal["fixed", "fit"]
 """How the table top is found: ``"fixed"`` takes it as the world plane z = 0 (a calibrated
@@ -23,25 +24,16 @@ TABLE_SIZE = (1.83, 0.762)
 does not import the simulator, a test keeps the two equal)."""
 
 
-def _finite(value: object) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _interval(owner: str, name: str, value: object) -> None:
     if not (
         isinstance(value, tuple)
         and len(value) == 2
-        and all(_finite(v) for v in value)
+        and all(is_finite_number(v) for v in value)
         and value[0] < value[1]
     ):
         raise ValueError(
             f"{owner}.{name} must be a (low, high) pair of numbers with low < high, got {value!r}"
         )
-
-
-def _positive(owner: str, name: str, value: object) -> None:
-    if not (_finite(value) and value > 0):  # type: ignore[operator]
-        raise ValueError(f"{owner}.{name} must be a finite number > 0, got {value!r}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +72,7 @@ class HsvRange:
         if not (
             isinstance(hue, tuple)
             and len(hue) == 2
-            and all(_finite(h) and 0 <= h <= 360 for h in hue)
+            and all(is_finite_number(h) and 0 <= h <= 360 for h in hue)
             and hue[0] != hue[1]
         ):
             raise ValueError(
@@ -91,7 +83,7 @@ class HsvRange:
             if not (
                 isinstance(value, tuple)
                 and len(value) == 2
-                and all(_finite(v) and 0 <= v <= 1 for v in value)
+                and all(is_finite_number(v) and 0 <= v <= 1 for v in value)
                 and value[0] <= value[1]
             ):
                 raise ValueError(
@@ -178,21 +170,21 @@ class TrackerParams:
             "acceleration_std",
             "truncation",
         ):
-            _positive(owner, name, getattr(self, name))
+            positive(owner, name, getattr(self, name))
         for name in ("table_refit_every", "link", "min_points", "full_points"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{owner}.{name} must be an int >= 1, got {value!r}")
-        if not (_finite(self.width_rate) and 0 < self.width_rate <= 1):
+        if not (is_finite_number(self.width_rate) and 0 < self.width_rate <= 1):
             raise ValueError(f"{owner}.width_rate must be in (0, 1], got {self.width_rate!r}")
-        if not (_finite(self.surface_offset) and self.surface_offset >= 0):
+        if not (is_finite_number(self.surface_offset) and self.surface_offset >= 0):
             raise ValueError(
                 f"{owner}.surface_offset must be a finite number >= 0, got {self.surface_offset!r}"
             )
         if self.viewpoint is not None and not (
             isinstance(self.viewpoint, tuple)
             and len(self.viewpoint) == 3
-            and all(_finite(v) for v in self.viewpoint)
+            and all(is_finite_number(v) for v in self.viewpoint)
         ):
             raise ValueError(
                 f"{owner}.viewpoint must be None or a finite (x, y, z), got {self.viewpoint!r}"

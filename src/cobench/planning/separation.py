@@ -20,13 +20,7 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-
-def _finite_at_least(name: str, value: float, low: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"SeparationParams.{name} must be a finite number, got {value!r}")
-    if value < low:
-        raise ValueError(f"SeparationParams.{name} must be >= {low}, got {value!r}")
-    return float(value)
+from cobench.validation import finite_at_least
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,7 +44,8 @@ class SeparationParams:
 
     def __post_init__(self) -> None:
         for name in ("margin", "reaction_time", "stop_time", "resume_margin", "resume_delay"):
-            object.__setattr__(self, name, _finite_at_least(name, getattr(self, name), 0.0))
+            value = finite_at_least("SeparationParams", name, getattr(self, name), 0.0)
+            object.__setattr__(self, name, value)
 
     def protective_distance(self, hand_speed: float, arm_speed: float) -> float:
         """``S`` (m) for a hand at ``hand_speed`` and an arm at ``arm_speed`` (m/s)."""

@@ -21,6 +21,7 @@ import numpy as np
 from cobench.planning import Mode
 from cobench.scenarios.registry import REGISTRY, for_mode, scenario
 from cobench.scene.layout import BLOCK_NAMES
+from cobench.validation import finite_above
 
 SCENARIOS: Mapping[str, Mode] = {name: spec.mode for name, spec in REGISTRY.items()}
 """Scenario name -> the robot's mode in it (paper Figs. 4, 5 and 6), read from the registry
@@ -51,14 +52,6 @@ class Policy(StrEnum):
     one more inertia step ahead of the hand)."""
 
 
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"Variation.{name} must be a finite number, got {value!r}")
-    if value <= 0:
-        raise ValueError(f"Variation.{name} must be > 0, got {value!r}")
-    return float(value)
-
-
 @dataclass(frozen=True, slots=True)
 class Variation:
     """How one episode's human and table differ from the nominal ones.
@@ -77,8 +70,8 @@ class Variation:
     block_shifts: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "speed", _positive("speed", self.speed))
-        object.__setattr__(self, "reaction", _positive("reaction", self.reaction))
+        for name in ("speed", "reaction"):
+            object.__setattr__(self, name, finite_above("Variation", name, getattr(self, name), 0))
         noise = self.gesture_noise
         if isinstance(noise, bool) or not isinstance(noise, int | float) or not 0 <= noise < 1:
             raise ValueError(

@@ -1,7 +1,7 @@
 """A scenario with every part in its own process: ``cobench run fig4|fig5|fig6 --distributed``.
 
 Four nodes on a Zenoh bus, each a ``cobench node`` process under the launcher's supervisor
-(:class:`cobench.runtime.launch.Supervisor`):
+(:class:`cobench.runtime.launch.supervisor.Supervisor`):
 
 - ``taskmanager``: the task tree manager, its SQLite file in a temporary folder;
 - ``social-force --sim-time``: the human's social force from the hand samples, an estimate
@@ -26,7 +26,6 @@ the dead one was and goes on, so the episode is unchanged there too.
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import sys
@@ -72,6 +71,7 @@ from cobench.runtime.tasktree.manager import ADJUST, GET
 from cobench.runtime.tasktree.messages import AdjustReply, GetReply
 from cobench.scenarios.config import Policy, ScenarioConfig, ScenarioResult
 from cobench.scenarios.episode import Episode
+from cobench.scenarios.node_kinds import EpisodeOptions, ExecutiveNodeOptions, SimNodeOptions
 from cobench.scenarios.robot import ROBOT, TASK, plans_of, robot_executive, social_force_params
 from cobench.scene import layout
 from cobench.scene.predicates import WorldState
@@ -106,7 +106,7 @@ def scenario_arguments(config: ScenarioConfig) -> list[str]:
     return args
 
 
-def config_of(args: argparse.Namespace) -> ScenarioConfig:
+def config_of(args: EpisodeOptions) -> ScenarioConfig:
     """The episode the arguments describe; ``ValueError`` if they are inconsistent."""
     order = None
     if args.order is not None:
@@ -494,43 +494,46 @@ class SimRun:
 # -- the two node kinds ------------------------------------------------------------------------
 
 
-def run_executive_node(args: argparse.Namespace) -> int:
+def run_executive_node(options: ExecutiveNodeOptions) -> int:
     """The executive node until SIGINT or SIGTERM."""
-    from cobench.runtime.nodes.commands import NodeHandle, serve
+    from cobench.runtime.nodes.serve import NodeHandle, serve
 
     holder: dict[str, ScenarioConfig] = {}
 
     def check() -> None:
-        holder["config"] = config_of(args)
+        holder["config"] = config_of(options.episode)
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
         host = start_executive(bus, holder["config"])
         return NodeHandle(host.close)
 
-    return serve(args, start, f"{args.scenario} robot executive", check)
+    describe = f"{options.episode.scenario} robot executive"
+    return serve("executive", options.bus, start, describe, check)
 
 
-def run_sim_node(args: argparse.Namespace) -> int:
+def run_sim_node(options: SimNodeOptions) -> int:
     """The sim node until its episode ends (exit 0), fails (exit 1) or is stopped."""
-    from cobench.runtime.nodes.commands import NodeHandle, serve
+    from cobench.runtime.nodes.serve import NodeHandle, serve
 
     holder: dict[str, Any] = {}
 
     def check() -> None:
-        holder["config"] = config_of(args)
-        if args.result is not None and not args.result.parent.is_dir():
-            raise ValueError(f"--result: no folder {args.result.parent}")
-        if args.journal is not None and not args.journal.parent.is_dir():
-            raise ValueError(f"--journal: no folder {args.journal.parent}")
+        holder["config"] = config_of(options.episode)
+        if options.result is not None and not options.result.parent.is_dir():
+            raise ValueError(f"--result: no folder {options.result.parent}")
+        if options.journal is not None and not options.journal.parent.is_dir():
+            raise ValueError(f"--journal: no folder {options.journal.parent}")
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
-        run = SimRun(bus, holder["config"], journal=args.journal, recorder=args.wait_for_recorder)
+        run = SimRun(
+            bus, holder["config"], journal=options.journal, recorder=options.wait_for_recorder
+        )
         holder["run"] = run
         done = threading.Event()
 
         def keep(result: ScenarioResult) -> None:
-            if args.result is not None:
-                _write_atomically(args.result, json.dumps(result.to_dict()))
+            if options.result is not None:
+                _write_atomically(options.result, json.dumps(result.to_dict()))
 
         def play() -> None:
             try:
@@ -552,7 +555,8 @@ def run_sim_node(args: argparse.Namespace) -> int:
 
         return NodeHandle(close, done)
 
-    code = serve(args, start, f"{args.scenario} workbench, the clock", check)
+    describe = f"{options.episode.scenario} workbench, the clock"
+    code = serve("sim", options.bus, start, describe, check)
     run = holder.get("run")
     if code == 0 and run is not None and (run.error is not None or run.result is None):
         return 1
@@ -585,7 +589,8 @@ def run_distributed(
     With ``record`` (an ``.mcap`` path), a ``cobench record --sim-time`` process records the
     bus from before the first tick (``RecordingError`` at once if it cannot be written).
     ``RuntimeError`` if the episode did not run to its end (the simulator failed)."""
-    from cobench.runtime.launch import LaunchSpec, NodeSpec, Restart, Supervisor, kind_command
+    from cobench.runtime.launch.spec import LaunchSpec, NodeSpec, Restart, kind_command
+    from cobench.runtime.launch.supervisor import Supervisor
     from cobench.runtime.signals import stop_on_signals
 
     stream = sys.stderr if log is None else log
@@ -643,7 +648,7 @@ def run_distributed(
 def _recorder(path: Path, endpoint: str) -> Any:
     """The ``cobench record`` node of a recorded distributed run (not restarted: a new one
     would start the file again)."""
-    from cobench.runtime.launch import NodeSpec, Restart
+    from cobench.runtime.launch.spec import NodeSpec, Restart
 
     argv = [sys.executable, "-m", "cobench", "record", str(path), "--connect", endpoint]
     argv += ["--sim-time", "--topics", *DEFAULT_RECORD_TOPICS]

@@ -1,4 +1,4 @@
-"""The ``sim`` and ``executive`` kinds of ``cobench node``: their arguments, cheaply.
+"""The ``sim`` and ``executive`` kinds of ``cobench node``: their arguments and options, cheaply.
 
 Every ``cobench node`` process builds the whole parser, so this module imports nothing heavy
 (no simulator, no planner): the handlers load
@@ -9,21 +9,73 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-SCENARIO_NAMES = ("fig4", "fig5", "fig6")
-"""``cobench.scenarios.config.SCENARIOS``, without importing it (a test checks)."""
+from cobench.runtime.nodes.serve import BusOptions
+from cobench.scenarios.config import SCENARIOS, Policy
 
-POLICY_NAMES = ("social", "random", "lead2")
-"""The values of ``cobench.scenarios.config.Policy`` (a test checks)."""
+
+@dataclass(frozen=True, slots=True)
+class EpisodeOptions:
+    """The episode a ``sim`` and its ``executive`` node play, as their arguments give it
+    (checked when the node starts: ``cobench.scenarios.distributed.config_of``).
+
+    Attributes:
+        scenario: which figure (a name of ``SCENARIOS``).
+        seed: the episode's seed.
+        policy: who decides (a ``Policy`` value).
+        max_time: simulated seconds.
+        order: fig6: the skill node ids to teach, comma-separated (None: the tree's order).
+    """
+
+    scenario: str
+    seed: int
+    policy: str
+    max_time: float
+    order: str | None
+
+
+@dataclass(frozen=True, slots=True)
+class SimNodeOptions:
+    """The ``sim`` node: the workbench and the scripted human of an episode; the clock.
+
+    Attributes:
+        episode: what it plays.
+        result: where to write the episode's JSON (None: nowhere).
+        journal: the episode's journal, replayed by a sim node started again on it.
+        wait_for_recorder: before the first tick, also wait for ``cobench record``.
+        bus: where it joins the bus.
+    """
+
+    episode: EpisodeOptions
+    result: Path | None
+    journal: Path | None
+    wait_for_recorder: bool
+    bus: BusOptions
+
+
+@dataclass(frozen=True, slots=True)
+class ExecutiveNodeOptions:
+    """The ``executive`` node: the robot's executive of an episode, stepped by ``sim``.
+
+    Attributes:
+        episode: what it plays (the sim node's).
+        bus: where it joins the bus.
+    """
+
+    episode: EpisodeOptions
+    bus: BusOptions
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """The episode's options, shared by the ``sim`` and ``executive`` nodes."""
-    parser.add_argument("scenario", choices=SCENARIO_NAMES, help="which figure")
+    parser.add_argument("scenario", choices=tuple(SCENARIOS), help="which figure")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
-    parser.add_argument("--policy", choices=POLICY_NAMES, default="social", help="who decides")
+    parser.add_argument(
+        "--policy", choices=[p.value for p in Policy], default="social", help="who decides"
+    )
     parser.add_argument("--max-time", type=float, default=120.0, help="simulated seconds")
     parser.add_argument("--order", help="fig6: skill node ids to teach, comma-separated")
 
@@ -70,13 +122,35 @@ def add_node_kinds(kinds: Any, bus_arguments: Callable[[argparse.ArgumentParser]
     executive.set_defaults(handler=_run_executive_node)
 
 
+def episode_options(args: argparse.Namespace) -> EpisodeOptions:
+    """The episode of :func:`add_scenario_arguments`'s arguments."""
+    return EpisodeOptions(
+        scenario=args.scenario,
+        seed=args.seed,
+        policy=args.policy,
+        max_time=args.max_time,
+        order=args.order,
+    )
+
+
+def _bus_options(args: argparse.Namespace) -> BusOptions:
+    return BusOptions(listen=tuple(args.listen), connect=tuple(args.connect), token=args.token)
+
+
 def _run_sim_node(args: argparse.Namespace) -> int:
     from cobench.scenarios.distributed import run_sim_node
 
-    return run_sim_node(args)
+    options = SimNodeOptions(
+        episode=episode_options(args),
+        result=args.result,
+        journal=args.journal,
+        wait_for_recorder=args.wait_for_recorder,
+        bus=_bus_options(args),
+    )
+    return run_sim_node(options)
 
 
 def _run_executive_node(args: argparse.Namespace) -> int:
     from cobench.scenarios.distributed import run_executive_node
 
-    return run_executive_node(args)
+    return run_executive_node(ExecutiveNodeOptions(episode_options(args), _bus_options(args)))

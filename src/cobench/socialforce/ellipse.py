@@ -16,7 +16,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cobench.socialforce import _kernels
-from cobench.socialforce.params import Falloff, SocialForceParams, is_finite_real
+from cobench.socialforce.params import Falloff, SocialForceParams
+from cobench.validation import is_finite_real
 
 FloatArray = NDArray[np.float64]
 

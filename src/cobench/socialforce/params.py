@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal, get_args
 
 import numpy as np
+
+from cobench.validation import is_finite_real, positive
 
 AxisScaling = Literal["sigma", "eigenvalue"]
 """How eigenvalues become semi-axis lengths: ``k·sqrt(λ)`` (sigma) or ``λ`` (the paper's words)."""
@@ -16,18 +17,6 @@ Falloff = Literal["linear", "step"]
 
 Modulation = Literal["none", "speed"]
 """Optional scaling of the force by the sharpness of the motion (off by default)."""
-
-
-def is_finite_real(value: object) -> bool:
-    """A finite int or float (numpy scalars included), but not a bool."""
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        return False
-    return math.isfinite(value)
-
-
-def _positive(name: str, value: float) -> None:
-    if not (is_finite_real(value) and value > 0):
-        raise ValueError(f"SocialForceParams.{name} must be a finite number > 0, got {value!r}")
 
 
 def _choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
@@ -66,9 +55,8 @@ class SocialForceParams:
     reference_speed: float = 0.5
 
     def __post_init__(self) -> None:
-        _positive("window", self.window)
-        _positive("sigma_scale", self.sigma_scale)
-        _positive("reference_speed", self.reference_speed)
+        for name in ("window", "sigma_scale", "reference_speed"):
+            positive("SocialForceParams", name, getattr(self, name), numpy_scalars=True)
         _choice("axes", self.axes, get_args(AxisScaling))
         _choice("falloff", self.falloff, get_args(Falloff))
         _choice("modulation", self.modulation, get_args(Modulation))

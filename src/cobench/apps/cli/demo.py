@@ -7,6 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from cobench.apps.cli import options
 from cobench.runtime.signals import stop_on_signals
 
 
@@ -38,11 +39,9 @@ def add_arguments(demo: argparse.ArgumentParser) -> None:
         "--task", type=Path, help="a task definition: the tablet alone, without a simulation"
     )
     demo.add_argument("--library", type=Path, help="the training page's skill library")
-    demo.add_argument(
-        "--record",
-        type=Path,
-        metavar="FILE.mcap",
-        help="record every topic of the live episode to an MCAP file (simulated time; "
+    options.add_record(
+        demo,
+        "record every topic of the live episode to an MCAP file (simulated time; "
         "cobench replay reproduces its decisions)",
     )
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
+from cobench.apps.cli import options
 from cobench.apps.experiments import sweep
 
 
@@ -31,7 +32,7 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     experiment.add_argument(
         "--episodes", type=int, default=20, help="episodes per policy (default 20)"
     )
-    experiment.add_argument("--seed", type=int, default=0, help="first episode's seed (default 0)")
+    options.add_seed(experiment, "first episode's seed (default 0)")
     experiment.add_argument(
         "--out", type=Path, help="output directory (default experiments-out/<mode>)"
     )

@@ -7,6 +7,7 @@ import sys
 from collections.abc import Sequence
 
 from cobench import __version__
+from cobench.apps.cli import options
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -40,7 +41,7 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from cobench.runtime.training.session import main as train
+    from cobench.apps.cli.train import main as train
 
     return train(args)
 
@@ -76,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="workbench",
         help="--terminal: what to show",
     )
-    demo.add_argument("--seed", type=int, default=0, help="the episode's seed (default 0)")
+    options.add_seed(demo, "the episode's seed (default 0)")
     demo.add_argument(
         "--speed", type=float, default=1.0, help="1 = real time, 0 = as fast as possible"
     )
@@ -122,10 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.apps.cli.recording import add_parser as add_recording
 
     add_recording(commands)
-    from cobench.runtime.nodes.commands import add_parser as add_node
+    from cobench.apps.cli.node import add_parser as add_node
 
     add_node(commands)
-    from cobench.runtime.launch import add_parser as add_launch
+    from cobench.apps.cli.launch import add_parser as add_launch
 
     add_launch(commands)
     return parser

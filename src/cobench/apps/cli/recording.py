@@ -13,11 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
+from cobench.apps.cli import options
 from cobench.runtime.recording.topics import CLOCK_TOPIC, DEFAULT_RECORD_TOPICS, RECORDER_STATUS
 from cobench.runtime.signals import stop_on_signals
 
@@ -39,17 +39,13 @@ def add_record_parser(commands: Any) -> None:
         "writing failed, 2 could not start.",
     )
     record.add_argument("file", type=Path, metavar="FILE.mcap", help="the file to write")
-    record.add_argument(
-        "--connect",
-        action="append",
+    options.add_connect(
+        record,
+        f"a peer of the bus (repeatable; default {DEFAULT_ENDPOINT})",
+        repeatable=True,
         metavar="ENDPOINT",
-        help=f"a peer of the bus (repeatable; default {DEFAULT_ENDPOINT})",
     )
-    record.add_argument(
-        "--token",
-        default=os.environ.get("COBENCH_TOKEN"),
-        help="the bus's token, if it has one (default: $COBENCH_TOKEN)",
-    )
+    options.add_token(record, "the bus's token, if it has one (default: $COBENCH_TOKEN)")
     record.add_argument(
         "--topics",
         nargs="+",
@@ -86,7 +82,7 @@ def add_replay_parser(commands: Any) -> None:
         "all are reproduced exactly, 1 when one is not, 2 when the file cannot be read.",
     )
     replay.add_argument("file", type=Path, metavar="FILE.mcap", help="the recording")
-    replay.add_argument("--json", action="store_true", help="print one JSON object")
+    options.add_json(replay)
     replay.add_argument(
         "--show",
         type=int,

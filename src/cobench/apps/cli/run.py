@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cobench.apps.cli import options
 from cobench.scenarios.config import SCENARIOS, Policy, ScenarioConfig
 from cobench.scenarios.ordering import (
     LearnedOrdering,
@@ -42,14 +43,14 @@ def add_parser(commands: Any) -> None:
         "when the scenario completed, 1 when it did not.",
     )
     run.add_argument("scenario", choices=list(SCENARIOS), help="which figure")
-    run.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
+    options.add_seed(run, "seed of the episode (default 0)")
     run.add_argument(
         "--policy",
         choices=[p.value for p in Policy],
         default=Policy.SOCIAL.value,
         help="the paper's planner (social, default) or a baseline (random, lead2)",
     )
-    run.add_argument("--json", action="store_true", help="print one JSON object")
+    options.add_json(run)
     run.add_argument(
         "--max-time", type=float, default=120.0, help="simulated seconds at most (default 120)"
     )
@@ -68,11 +69,9 @@ def add_parser(commands: Any) -> None:
         type=Path,
         help="fig6 with --order learned: the ordering file to read (default: where fig4 keeps it)",
     )
-    run.add_argument(
-        "--record",
-        type=Path,
-        metavar="FILE.mcap",
-        help="record every topic of the episode to an MCAP file, in simulated time (the hand "
+    options.add_record(
+        run,
+        "record every topic of the episode to an MCAP file, in simulated time (the hand "
         "as geometry_msgs/PointStamped, the rest as JSON); cobench replay FILE.mcap makes its "
         "decisions again. With --distributed, a cobench record process records the bus",
     )

@@ -13,6 +13,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cobench.apps.cli import options
+
 if TYPE_CHECKING:
     from cobench.skills.library import SkillLibrary
     from cobench.skills.model import Skill
@@ -61,7 +63,7 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
         "ones; yours take precedence over a shipped skill of the same name).",
     )
     listing.add_argument("--library", type=Path, metavar="DIR", help=library_help)
-    listing.add_argument("--json", action="store_true", help="print JSON")
+    options.add_json(listing, "print JSON")
     listing.set_defaults(handler=run_list)
 
     show = actions.add_parser(
@@ -72,7 +74,7 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     show.add_argument("name", metavar="NAME", help="the skill's name")
     show.add_argument("--library", type=Path, metavar="DIR", help=library_help)
-    show.add_argument("--json", action="store_true", help="print JSON")
+    options.add_json(show, "print JSON")
     show.set_defaults(handler=run_show)
 
 

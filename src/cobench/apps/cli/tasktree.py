@@ -8,9 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from cobench.runtime.signals import stop_on_signals
-
-DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT, BusOptions
 
 
 def add_authenticate_argument(parser: argparse.ArgumentParser) -> None:
@@ -100,71 +98,19 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 
 def run_manager(args: argparse.Namespace) -> int:
-    """Run the manager until SIGINT or SIGTERM."""
-    from cobench.paths import default_task_db
-    from cobench.runtime.auth import AgentAuthenticator, check_secret
-    from cobench.runtime.endpoints import EndpointError
-    from cobench.runtime.tasktree.manager import TaskTreeManager
-    from cobench.runtime.tasktree.store import StoreError, TaskStore
-    from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
-    from cobench.tasks import TaskDefinitionError, load_task_definition
+    """Run the manager until SIGINT or SIGTERM (``cobench taskmanager``, ``cobench node
+    taskmanager``)."""
+    from cobench.runtime.nodes.kinds.taskmanager import TaskManagerOptions, run_taskmanager
 
-    listen = tuple(args.listen or [DEFAULT_ENDPOINT])
-    authenticator = None
-    given = getattr(args, "auth_secret", None)
-    authenticate = bool(getattr(args, "authenticate", False))
-    if given and not authenticate:
-        print(
-            "cobench taskmanager: --auth-secret without --authenticate: this manager would "
-            "authenticate no one; add --authenticate, or leave the secret out",
-            file=sys.stderr,
-        )
-        return 2
-    if authenticate:
-        secret = given or os.environ.get("COBENCH_AUTH_SECRET")
-        if not secret:
-            print(
-                "cobench taskmanager: --authenticate needs the agents' secret, from which their "
-                "keys are derived: give --auth-secret SECRET (or set $COBENCH_AUTH_SECRET), "
-                "one that only this manager and the operator hold",
-                file=sys.stderr,
-            )
-            return 2
-        try:
-            authenticator = AgentAuthenticator(check_secret(secret, args.token))
-        except ValueError as error:
-            print(f"cobench taskmanager: {error}", file=sys.stderr)
-            return 2
-    try:
-        options = ZenohOptions(listen=listen, connect=tuple(args.connect), token=args.token)
-        definition = load_task_definition(args.task)
-    except (EndpointError, TaskDefinitionError, FileNotFoundError) as error:
-        print(f"cobench taskmanager: {error}", file=sys.stderr)
-        return 2
-    db = args.db or default_task_db(definition.name)
-    try:
-        store = TaskStore(db)
-        manager_bus = ZenohBus(options)
-    except (ConnectionError, OSError) as error:
-        print(f"cobench taskmanager: {error}", file=sys.stderr)
-        return 2
-    try:
-        manager = TaskTreeManager(definition, store, manager_bus, authenticator=authenticator)
-    except StoreError as error:
-        print(f"cobench taskmanager: {error}", file=sys.stderr)
-        manager_bus.close()
-        return 2
-    with stop_on_signals() as stop, manager:
-        print(
-            f"task tree manager: task {definition.name!r} at version {manager.version}, "
-            f"listening on {', '.join(listen)}, db {db}"
-            + (", authenticating agents" if authenticator is not None else ""),
-            flush=True,
-        )
-        stop.wait()
-    manager_bus.close()
-    store.close()
-    return 0
+    bus = BusOptions(listen=tuple(args.listen or ()), connect=tuple(args.connect), token=args.token)
+    options = TaskManagerOptions(
+        task=args.task,
+        db=args.db,
+        bus=bus,
+        authenticate=args.authenticate,
+        auth_secret=args.auth_secret,
+    )
+    return run_taskmanager(options)
 
 
 def run_tasks(args: argparse.Namespace) -> int:

@@ -149,8 +149,8 @@ class DemoServer:
             TopicSpec,
         )
         from cobench.runtime.rosbridge.server import RosbridgeServer
-        from cobench.runtime.training.service import SERVICES as TRAINING_SERVICES
-        from cobench.runtime.training.service import STATE_TOPIC as TRAINING_STATE
+        from cobench.runtime.training.names import SERVICES as TRAINING_SERVICES
+        from cobench.runtime.training.names import STATE_TOPIC as TRAINING_STATE
         from cobench.runtime.training.service import TrainingService
         from cobench.skills.library import SkillLibrary, default_library
 

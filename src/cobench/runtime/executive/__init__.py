@@ -1,19 +1,19 @@
 """The cooperative executive: one robot agent's planner decisions carried out on its arms and
-the task tree, under a speed-and-separation monitor (issue 7; paper §III-B)."""
+the task tree, under a speed-and-separation monitor (paper §III-B).
 
-from cobench.runtime.executive.executive import (
-    ArmReading,
-    CooperativeExecutive,
-    Event,
-    ExecutiveParams,
-    ExecutiveView,
-    GoalCheck,
-    Senses,
-    TaskTreePort,
-    Work,
-    zero_force,
-)
+Modules: ``executive`` (the :class:`CooperativeExecutive`), ``guards`` (the separation and
+stale-stream guards below the planner), ``ports`` (its boundary: the task tree it needs, the
+view an episode has of it, events), ``senses`` (a tick's inputs), ``params`` (its rates and
+guards), ``jobs`` (what an arm is doing), ``approach`` (an instructor's approach to a
+demonstration) and ``plans`` (which arm runs each skill node).
+"""
+
+from cobench.runtime.executive.executive import CooperativeExecutive
+from cobench.runtime.executive.jobs import Work
+from cobench.runtime.executive.params import ExecutiveParams
 from cobench.runtime.executive.plans import NodePlan, PlanError, keyframe_positions, plan_nodes
+from cobench.runtime.executive.ports import Event, ExecutiveView, GoalCheck, TaskTreePort
+from cobench.runtime.executive.senses import ArmReading, Senses, zero_force
 
 __all__ = [
     "ArmReading",

@@ -7,12 +7,8 @@ the decision rate, and carries it out: claims and releases roles at the task tre
 confirms each finished skill's goal by the world predicates before completing it, and in
 instructor mode plays staged demonstrations round after round until the trigger fires.
 
-Two guards sit below the planner and override it:
-
-- a speed-and-separation monitor per arm stops the arm when the hand is closer than the
-  protective distance for the current speeds (:mod:`cobench.planning.separation`);
-- a stale hand stream (no sample for ``stale_after``) pauses a peer robot, whose decisions
-  are only as good as the hand's force.
+The guards below the planner (:mod:`cobench.runtime.executive.guards`: speed and separation,
+a stale hand stream) override it, arm by arm.
 
 The executive has no clock and no simulator: time and senses come in with each tick, the
 arms are ``ArmController``s, the task tree anything with the ``TaskTree`` methods (the local
@@ -22,198 +18,29 @@ tree or a ``TaskTreeClient``). Everything it does is returned as events.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from enum import StrEnum
-from typing import Any, Protocol
-
-import numpy as np
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 from cobench.planning import (
     Action,
     Decision,
-    ForceFn,
     Mode,
     Observation,
     RolePlanner,
     read_task_view,
 )
-from cobench.planning.separation import SeparationMonitor, SeparationParams
 from cobench.robot.controller import ArmController
+from cobench.runtime.executive.approach import approach_skill
+from cobench.runtime.executive.guards import Guards
+from cobench.runtime.executive.jobs import Job, Work
+from cobench.runtime.executive.params import ExecutiveParams
 from cobench.runtime.executive.plans import BasePose, NodePlan, keyframe_positions
+from cobench.runtime.executive.ports import DecisionHook, Event, GoalCheck, TaskTreePort
+from cobench.runtime.executive.senses import Senses
 from cobench.skills.executor import ExecutionState, SkillExecutor, Solver, staged_demonstration
-from cobench.skills.features import World, state_reference
-from cobench.skills.model import Skill, SkillError, SkillState, stage_count
+from cobench.skills.features import World
+from cobench.skills.model import Skill, SkillError, stage_count
 from cobench.tasks import Status, TaskTreeError
-
-Event = dict[str, Any]
-"""``{"t", "agent", "type", "node", ...}``: one thing the executive did or saw."""
-
-GoalCheck = Callable[[str], "bool | None"]
-"""``node -> True`` (its goal holds in the world), ``False`` (it does not) or ``None`` (no
-predicate for it: trust the skill)."""
-
-DecisionHook = Callable[[Observation, Decision], None]
-"""Called with each decision and the observation it was made from, before it is acted on
-(a recorder publishes both, so a replay can make the decision again)."""
-
-
-class TaskTreePort(Protocol):
-    """What the executive needs of a task tree: ``TaskTree`` and ``TaskTreeClient`` both."""
-
-    def claim(self, node: str, agent: str) -> object: ...
-    def release(self, node: str, agent: str) -> object: ...
-    def start(self, node: str, agent: str) -> object: ...
-    def complete(self, node: str, agent: str) -> object: ...
-    def fail(self, node: str, agent: str) -> object: ...
-    def snapshot(self) -> dict[str, Any]: ...
-
-
-class ExecutiveView(Protocol):
-    """What the rest of an episode sees of a robot's executive, wherever it runs: this
-    process's :class:`CooperativeExecutive`, or a proxy of one in another process
-    (``cobench.runtime.distributed.RemoteExecutive``)."""
-
-    @property
-    def events(self) -> list[Event]:
-        """Everything done or seen, oldest first."""
-        ...
-
-    @property
-    def executing(self) -> str | None:
-        """The skill node being executed for the task, if any."""
-        ...
-
-    @property
-    def done_order(self) -> list[str]:
-        """Skill nodes completed by executing them, in order."""
-        ...
-
-    def job(self, arm: str) -> tuple[Work, str | None] | None:
-        """What ``arm`` is doing: (work, node), or ``None`` when idle."""
-        ...
-
-    def tick(self, senses: Senses) -> list[Event]:
-        """One control cycle; the events it produced."""
-        ...
-
-
-@dataclass(frozen=True, slots=True)
-class ArmReading:
-    """What the robot senses about one arm: hand-to-arm distance (m) and arm speed (m/s)."""
-
-    separation: float
-    speed: float
-
-
-@dataclass(frozen=True, slots=True)
-class Senses:
-    """One tick's inputs.
-
-    Attributes:
-        t: time (s).
-        force: the other agents' combined social force (points (N, 2) -> (N,)).
-        hand_age: seconds since the newest hand sample (``inf`` if none yet).
-        hand_speed: the hand's speed (m/s), for the separation monitor.
-        arms: per arm, the separation and speed; an arm not listed this tick keeps the
-            separation monitor's last verdict (no reading is no news, not good news).
-    """
-
-    t: float
-    force: ForceFn
-    hand_age: float = 0.0
-    hand_speed: float = 0.0
-    arms: Mapping[str, ArmReading] = field(default_factory=dict)
-
-
-def _positive(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not value > 0:
-        raise ValueError(f"ExecutiveParams.{name} must be a number > 0, got {value!r}")
-    if not math.isfinite(value):
-        raise ValueError(f"ExecutiveParams.{name} must be finite, got {value!r}")
-    return float(value)
-
-
-@dataclass(frozen=True, slots=True)
-class ExecutiveParams:
-    """Rates, guards and pacing of the executive.
-
-    Attributes:
-        decision_period: seconds between planner decisions (20 Hz by default).
-        stale_after: a hand stream silent this long (s) counts as stale (peer pause).
-        pause_when_stale: whether a stale hand stream pauses the robot (peer mode).
-        separation: the speed-and-separation monitor's parameters.
-        resume_speed: the arm speed (m/s) assumed when deciding whether a stopped arm may
-            move again.
-        round_pause: instructor: seconds between one demonstration round and the next.
-        turn_pause: instructor: seconds the arm waits at rest after showing the whole skill,
-            for the student to take it up, before showing it again.
-        approach_lift: instructor: a demonstration that starts from rest first goes this far
-            (m) above its first keyframe, so it comes down onto it rather than sweeping
-            through the objects next to it.
-        retreat_clearance: an arm going back to rest (after yielding, after a lesson) moves
-            only while the hand is at least this far (m) from it: beyond the conflict
-            distance, so yielding never brings an arm close to the person it yielded to.
-        speed: fraction of the joint speed limits skills play at.
-        max_failures: a skill node that fails this often in a row is given up: its role is
-            released and not claimed again for ``give_up_pause`` seconds.
-        give_up_pause: see ``max_failures``.
-    """
-
-    decision_period: float = 0.05
-    stale_after: float = 0.2
-    pause_when_stale: bool = True
-    separation: SeparationParams = field(default_factory=SeparationParams)
-    resume_speed: float = 0.25
-    round_pause: float = 1.0
-    turn_pause: float = 3.0
-    approach_lift: float = 0.08
-    retreat_clearance: float = 0.12
-    speed: float = 1.0
-    max_failures: int = 2
-    give_up_pause: float = 5.0
-
-    def __post_init__(self) -> None:
-        for name in (
-            "decision_period",
-            "stale_after",
-            "resume_speed",
-            "round_pause",
-            "turn_pause",
-            "approach_lift",
-            "retreat_clearance",
-            "give_up_pause",
-            "speed",
-        ):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        if self.speed > 1:
-            raise ValueError(f"ExecutiveParams.speed must be in (0, 1], got {self.speed!r}")
-        failures = self.max_failures
-        if isinstance(failures, bool) or not isinstance(failures, int) or failures < 1:
-            raise ValueError(
-                f"ExecutiveParams.max_failures must be an int >= 1, got {self.max_failures!r}"
-            )
-
-
-class Work(StrEnum):
-    """What an arm's execution is for."""
-
-    TASK = "task"
-    """A skill node of the task: completed in the tree when done and confirmed."""
-    DEMO = "demo"
-    """An instructor's staged demonstration round."""
-    RETREAT = "retreat"
-    """Back to the rest pose, out of the way."""
-    APPROACH = "approach"
-    """From rest to above a demonstration's first keyframe, so it is reached from above."""
-
-
-@dataclass(slots=True)
-class _Job:
-    work: Work
-    node: str | None
-    executor: SkillExecutor
-    round: int = 0
 
 
 class CooperativeExecutive:
@@ -284,15 +111,10 @@ class CooperativeExecutive:
             )
             for arm, controller in self.controllers.items()
         }
-        self._monitors = {
-            arm: SeparationMonitor(self.params.separation) for arm in self.controllers
-        }
-        self._jobs: dict[str, _Job] = {}
-        self._holds: dict[str, set[str]] = {arm: set() for arm in self.controllers}
-        self._stopped: set[str] = set()
+        self._guards = Guards(self.controllers, self.params, self._event)
+        self._jobs: dict[str, Job] = {}
         self._at_rest: set[str] = set(self.controllers)
         self._halted = False
-        self._stale = False
         self._next_decision = -math.inf
         self._next_round: dict[str, float] = {}
         self._rounds: dict[str, int] = {}
@@ -342,72 +164,22 @@ class CooperativeExecutive:
             )
         self._t = t
         start = len(self.events)
-        self._guard_separation(senses)
-        self._guard_stream(senses)
+        self._guards.watch_separation(senses, self._jobs)
+        if self.params.pause_when_stale and self.planner.mode is Mode.PEER:
+            self._guards.watch_stream(senses, self.executing)
         self._advance(t)
-        if not self._stale and t >= self._next_decision:
+        if not self._guards.stale and t >= self._next_decision:
             self._next_decision = t + self.params.decision_period
             self._decide(senses)
         self._apply_holds(t)
         return self.events[start:]
 
-    # -- guards ---------------------------------------------------------------------------
-
-    def _guard_separation(self, senses: Senses) -> None:
-        """The speed-and-separation monitor of every arm, and the retreat clearance: an arm
-        going back to rest after yielding waits, still, until the hand is at least
-        ``retreat_clearance`` away (it has no task there, so it need not move near anyone).
-        An arm without a reading this tick keeps its last verdict; an arm never read is not
-        monitored (a setup without a separation sensor)."""
-        for arm, monitor in self._monitors.items():
-            reading = senses.arms.get(arm)
-            if reading is None:
-                continue
-            holds = self._holds[arm]
-            # an idle or slow arm is judged at the speed it may set off at, so it never
-            # starts moving with a hand just beyond the bare margin
-            speed = max(reading.speed, self.params.resume_speed)
-            verdict = monitor.update(senses.t, reading.separation, senses.hand_speed, speed)
-            if verdict.stop:
-                holds.add("separation")
-                if arm not in self._stopped and self._is_active(arm):
-                    self._stopped.add(arm)
-                    self._event(
-                        "protective_stop",
-                        self._job_node(arm),
-                        arm=arm,
-                        separation=round(verdict.separation, 4),
-                        required=round(verdict.required, 4),
-                    )
-            else:
-                holds.discard("separation")
-                if arm in self._stopped:
-                    self._stopped.discard(arm)
-                    self._event("protective_resume", self._job_node(arm), arm=arm)
-            job = self._jobs.get(arm)
-            retreating = job is not None and job.work is Work.RETREAT
-            if retreating and reading.separation < self.params.retreat_clearance:
-                holds.add("clearance")
-            else:
-                holds.discard("clearance")
-
-    def _guard_stream(self, senses: Senses) -> None:
-        if not (self.params.pause_when_stale and self.planner.mode is Mode.PEER):
-            return
-        stale = not senses.hand_age <= self.params.stale_after  # NaN: stale
-        if stale and not self._stale:
-            age = senses.hand_age if math.isfinite(senses.hand_age) else None
-            self._event("stale", self.executing, hand_age=None if age is None else round(age, 3))
-        elif self._stale and not stale:
-            self._event("fresh", self.executing)
-        self._stale = stale
-        for holds in self._holds.values():
-            (holds.add if stale else holds.discard)("stale")
+    # -- holds ----------------------------------------------------------------------------
 
     def _apply_holds(self, t: float) -> None:
         for arm, job in self._jobs.items():
             executor = job.executor
-            held = bool(self._holds[arm]) or (self._halted and job.work is Work.TASK)
+            held = self._guards.holding(arm) or (self._halted and job.work is Work.TASK)
             if held and executor.state is ExecutionState.RUNNING:
                 executor.pause(t)
             elif not held and executor.state is ExecutionState.PAUSED:
@@ -455,7 +227,7 @@ class CooperativeExecutive:
         del self._jobs[arm]
         self._at_rest.discard(arm)
 
-    def _finished(self, arm: str, job: _Job, t: float) -> None:
+    def _finished(self, arm: str, job: Job, t: float) -> None:
         if job.work is Work.RETREAT:
             self._event("rested", job.node, arm=arm)
             self._at_rest.add(arm)
@@ -483,7 +255,7 @@ class CooperativeExecutive:
             self.done_order.append(job.node)
             self._event("skill_done", job.node, arm=arm, goal_confirmed=verdict)
 
-    def _finish_failed(self, job: _Job, reason: str) -> None:
+    def _finish_failed(self, job: Job, reason: str) -> None:
         if job.work in (Work.DEMO, Work.APPROACH) and job.node is not None:
             self._next_round[job.node] = self._t + self.params.round_pause  # not at once
         if job.work is not Work.TASK or job.node is None:
@@ -517,7 +289,7 @@ class CooperativeExecutive:
         except (SkillError, KeyError) as error:
             self._event("fail", node, arm=arm, reason=str(error))
             return False
-        self._jobs[arm] = _Job(work, node, executor, round_)
+        self._jobs[arm] = Job(work, node, executor, round_)
         self._at_rest.discard(arm)
         return True
 
@@ -603,7 +375,7 @@ class CooperativeExecutive:
         if self._start(plan.arm, Work.TASK, node, plan.skill, t):
             self._event("skill_start", node, arm=plan.arm, skill=plan.skill.name)
         else:
-            self._finish_failed(_Job(Work.TASK, node, self._executors[plan.arm]), "cannot start")
+            self._finish_failed(Job(Work.TASK, node, self._executors[plan.arm]), "cannot start")
 
     def _switch(self, held: str | None, role: str, reason: str, t: float) -> None:
         if held is not None:
@@ -701,29 +473,3 @@ class CooperativeExecutive:
         self.events.append(
             {"t": round(self._t, 4), "agent": self.agent, "type": kind, "node": node, **extra}
         )
-
-
-def approach_skill(skill: Skill, lift: float) -> Skill | None:
-    """A one-keyframe skill ``lift`` m above the first keyframe of ``skill``'s path, or
-    ``None`` when that keyframe is not relative to an object (joint keyframes stay as
-    taught)."""
-    first = skill.state(skill.path()[0])
-    reference = state_reference(skill, first)
-    if reference is None:
-        return None
-    values = dict(first.values)
-    values[f"tcp_from_{reference}_z"] += lift
-    state = SkillState("approach", values)
-    return Skill(
-        name=f"{skill.name}/approach",
-        features=skill.features,
-        states={state.id: state},
-        initiate_states=(state.id,),
-        goal_states=(state.id,),
-        reference=skill.reference,
-    )
-
-
-def zero_force(points: np.ndarray) -> np.ndarray:
-    """No social force anywhere (the random baseline's planner input)."""
-    return np.zeros(len(points))

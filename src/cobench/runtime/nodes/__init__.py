@@ -3,6 +3,9 @@ publisher, talking over any ``Bus``.
 
 ``HandTrackerNode`` turns camera frames into ``/hand/position`` (a ``PointStamped``-shaped
 message); ``SocialForceNode`` turns an agent's hand positions into ``/social_force/<agent>``.
+Each node kind runs as its own process (``cobench node KIND``): its options and run function
+are in :mod:`cobench.runtime.nodes.kinds`, and every kind joins the bus and serves through
+:mod:`cobench.runtime.nodes.serve`.
 
 The hand tracker (and with it the perception kernels, numba's compile machinery) is imported
 on first use, so the nodes that do not track (the task tree manager, the planner, ...) start

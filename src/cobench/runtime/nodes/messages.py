@@ -1,6 +1,13 @@
-"""Messages of the hand tracker and social force nodes, as msgspec Structs (JSON on the bus).
+"""Messages of the hand tracker and social force nodes, as msgspec Structs (JSON on the bus),
+and the ROS 2 standard types they are made of.
 
-``HandPosition`` is shaped like ROS 2's ``geometry_msgs/msg/PointStamped`` (``header`` with a
+The ROS types (``Time``, ``Header``, ``Point``, ``PointStamped``) are defined here once for
+the bus, the rosbridge gateway and the recorder, as ROS defines them: every field has its ROS
+default, ``sec`` is an int32, and a field ROS does not define is refused
+(``forbid_unknown_fields``), so a rosbridge client's message is exactly the ROS type. A
+message of ours that holds one may add fields of its own beside it.
+
+``HandPosition`` is shaped like ``geometry_msgs/msg/PointStamped`` (``header`` with a
 ``builtin_interfaces/Time`` stamp and a ``frame_id``, and ``point``), with two more fields:
 ``confidence`` (0 when the frame had no detection and the point is the last one seen) and
 ``stale`` (no detection for ``stale_after`` s). A recorder can write the first two fields as
@@ -18,6 +25,7 @@ import msgspec
 
 from cobench.runtime.codec import MessageError, decode
 from cobench.runtime.names import check_name
+from cobench.validation import is_finite_number
 
 HAND_TOPIC = "/hand/position"
 """Where the hand tracker publishes."""
@@ -25,11 +33,11 @@ HAND_TOPIC = "/hand/position"
 NANOSECONDS = 1_000_000_000
 
 
-class Time(msgspec.Struct, frozen=True):
-    """``builtin_interfaces/msg/Time``: whole seconds and nanoseconds [0, 1e9)."""
+class Time(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """``builtin_interfaces/msg/Time``: whole seconds (int32) and nanoseconds [0, 1e9)."""
 
-    sec: int
-    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=NANOSECONDS)]
+    sec: Annotated[int, msgspec.Meta(ge=-(2**31), lt=2**31)] = 0
+    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=NANOSECONDS)] = 0
 
     @classmethod
     def from_seconds(cls, t: float) -> Time:
@@ -47,19 +55,34 @@ class Time(msgspec.Struct, frozen=True):
         return self.sec + self.nanosec / NANOSECONDS
 
 
-class Header(msgspec.Struct, frozen=True):
+class Header(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """``std_msgs/msg/Header``."""
 
-    stamp: Time
+    stamp: Time = Time()
     frame_id: str = "world"
 
 
-class Point(msgspec.Struct, frozen=True):
+class Point(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """``geometry_msgs/msg/Point`` (m)."""
 
     x: float
     y: float
     z: float
+
+
+class PointStamped(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """``geometry_msgs/msg/PointStamped``: exactly its two fields."""
+
+    header: Header
+    point: Point
+
+
+class PointStampedPayload(msgspec.Struct, frozen=True):
+    """A bus payload that holds a ``PointStamped``'s ``header`` and ``point`` (a
+    ``HandPosition``, a ``/hand/command``); its other fields are left unread."""
+
+    header: Header
+    point: Point
 
 
 class HandPosition(msgspec.Struct, frozen=True):
@@ -120,7 +143,7 @@ def _finite(values: Any, where: str) -> None:
     if isinstance(values, list):
         for v in values:
             _finite(v, where)
-    elif not math.isfinite(values):
+    elif not is_finite_number(values):
         raise MessageError(f"invalid message: {where} must be finite, got {values!r}")
 
 

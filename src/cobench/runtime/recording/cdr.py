@@ -24,7 +24,7 @@ from typing import Any
 import msgspec
 
 from cobench.runtime.codec import MessageError
-from cobench.runtime.nodes.messages import NANOSECONDS, Time
+from cobench.runtime.nodes.messages import NANOSECONDS, PointStampedPayload, Time
 
 POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
@@ -179,27 +179,6 @@ class RosType:
     convert: Callable[[bytes], RosMessage]
 
 
-class _Stamp(msgspec.Struct, frozen=True):
-    sec: int
-    nanosec: int
-
-
-class _Header(msgspec.Struct, frozen=True):
-    stamp: _Stamp
-    frame_id: str = "world"
-
-
-class _Point(msgspec.Struct, frozen=True):
-    x: float
-    y: float
-    z: float
-
-
-class _PointStamped(msgspec.Struct, frozen=True):
-    header: _Header
-    point: _Point
-
-
 class _Cloud(msgspec.Struct, frozen=True):
     t: float
     points: list[tuple[float, float, float]]
@@ -222,7 +201,7 @@ def _stamp_ns(sec: int, nanosec: int) -> int:
 
 def point_stamped(payload: bytes) -> RosMessage:
     """A ``PointStamped``-shaped JSON payload (``HandPosition`` too) in CDR."""
-    message = _decode(payload, _PointStamped, POINT_STAMPED)
+    message = _decode(payload, PointStampedPayload, POINT_STAMPED)
     point, stamp = message.point, message.header.stamp
     for axis in (point.x, point.y, point.z):
         if not math.isfinite(axis):

@@ -16,12 +16,13 @@ import math
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
 import msgspec
 
 from cobench.runtime.codec import MessageError
 from cobench.runtime.names import check_name
+from cobench.runtime.nodes.messages import Point, PointStamped, PointStampedPayload
 
 STRING = "std_msgs/String"
 """A text message: ``{"data": str}``."""
@@ -41,34 +42,6 @@ def canonical_type(name: str) -> str:
 # -- conversions ---------------------------------------------------------------------------
 
 
-class _Time(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    sec: Annotated[int, msgspec.Meta(ge=-(2**31), lt=2**31)] = 0
-    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=1_000_000_000)] = 0
-
-
-class _Header(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    stamp: _Time = _Time()
-    frame_id: str = "world"
-
-
-class _Point(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    x: float
-    y: float
-    z: float
-
-
-class _PointStamped(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
-    header: _Header
-    point: _Point
-
-
-class _BusPointStamped(msgspec.Struct, frozen=True):
-    """What a ``PointStamped`` bus payload must hold; other fields (confidence, ...) are left."""
-
-    header: _Header
-    point: _Point
-
-
 class _String(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     data: str
 
@@ -76,7 +49,7 @@ class _String(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 _encoder = msgspec.json.Encoder()
 
 
-def _finite_point(point: _Point, where: str) -> None:
+def _finite_point(point: Point, where: str) -> None:
     for axis in ("x", "y", "z"):
         value = getattr(point, axis)
         if not math.isfinite(value):
@@ -99,7 +72,7 @@ def _string_from_ros(msg: object) -> bytes:
 
 def _point_stamped_to_ros(payload: bytes) -> dict[str, Any]:
     try:
-        message = msgspec.json.decode(payload, type=_BusPointStamped)
+        message = msgspec.json.decode(payload, type=PointStampedPayload)
     except (msgspec.ValidationError, msgspec.DecodeError) as error:
         raise MessageError(f"bus payload is not a PointStamped: {error}") from None
     _finite_point(message.point, "bus payload")
@@ -117,7 +90,7 @@ _POINT_STAMPED_SHAPE = (
 
 def _point_stamped_from_ros(msg: object) -> bytes:
     try:
-        message = msgspec.convert(msg, _PointStamped, strict=True)
+        message = msgspec.convert(msg, PointStamped, strict=True)
     except msgspec.ValidationError as error:
         raise MessageError(
             f"not a geometry_msgs/PointStamped ({error}); expected {_POINT_STAMPED_SHAPE} "

@@ -23,6 +23,7 @@ from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus
 from cobench.runtime.codec import decode, encode
 from cobench.runtime.tasktree.manager import ADJUST, GET
 from cobench.runtime.tasktree.messages import AdjustReply, AdjustRequest, GetReply
+from cobench.runtime.tasktree.ops import TaskTreeOps
 from cobench.tasks import (
     AlreadyClaimedError,
     InvalidRequestError,
@@ -75,7 +76,7 @@ def _checked_keys(keys: Mapping[str, str] | None) -> dict[str, str] | None:
     return None if keys is None else {agent: check_key(key, agent) for agent, key in keys.items()}
 
 
-class TaskTreeClient:
+class TaskTreeClient(TaskTreeOps):
     """Talks to a ``TaskTreeManager`` over any bus.
 
     Args:
@@ -155,26 +156,6 @@ class TaskTreeClient:
 
     def _adjust(self, payload: bytes) -> AdjustReply:
         return decode(self.bus.call(ADJUST, payload, self.timeout), AdjustReply)
-
-    def claim(self, node: str, agent: str) -> int:
-        """Claim ``node`` and its unfinished descendants for ``agent``."""
-        return self.apply("claim", node, agent)
-
-    def release(self, node: str, agent: str) -> int:
-        """Give back a claim; unfinished work returns to the pool."""
-        return self.apply("release", node, agent)
-
-    def start(self, node: str, agent: str) -> int:
-        """Mark an owned node active (its preconditions must be done)."""
-        return self.apply("start", node, agent)
-
-    def complete(self, node: str, agent: str) -> int:
-        """Mark an owned node done."""
-        return self.apply("complete", node, agent)
-
-    def fail(self, node: str, agent: str) -> int:
-        """Mark an owned skill node failed."""
-        return self.apply("fail", node, agent)
 
     # -- queries --------------------------------------------------------------------------
 

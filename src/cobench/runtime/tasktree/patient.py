@@ -19,11 +19,12 @@ from typing import Any
 
 from cobench.runtime.bus import ServiceUnavailableError
 from cobench.runtime.tasktree.client import TaskTreeClient
+from cobench.runtime.tasktree.ops import TaskTreeOps
 
 log = logging.getLogger(__name__)
 
 
-class PatientTaskTree:
+class PatientTaskTree(TaskTreeOps):
     """The ``TaskTree`` methods over a :class:`TaskTreeClient`, each asked again (same
     request id) while the manager does not answer, for up to ``patience`` seconds.
 
@@ -65,26 +66,6 @@ class PatientTaskTree:
                 lambda: self.client.apply(op, node, agent, request_id=request_id),
             )
         )
-
-    def claim(self, node: str, agent: str) -> int:
-        """See ``TaskTree.claim``."""
-        return self.apply("claim", node, agent)
-
-    def release(self, node: str, agent: str) -> int:
-        """See ``TaskTree.release``."""
-        return self.apply("release", node, agent)
-
-    def start(self, node: str, agent: str) -> int:
-        """See ``TaskTree.start``."""
-        return self.apply("start", node, agent)
-
-    def complete(self, node: str, agent: str) -> int:
-        """See ``TaskTree.complete``."""
-        return self.apply("complete", node, agent)
-
-    def fail(self, node: str, agent: str) -> int:
-        """See ``TaskTree.fail``."""
-        return self.apply("fail", node, agent)
 
     def snapshot(self) -> dict[str, Any]:
         """The manager's snapshot."""

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cobench.runtime.training.session import CommandError, TrainingSession, run
+from cobench.apps.cli.train import run
+from cobench.runtime.training.session import CommandError, TrainingSession
 from cobench.sim.workbench import Workbench
 from cobench.skills.library import SkillLibrary
 

@@ -1,0 +1,273 @@
+"""``cobench node KIND ...``: one runtime component as its own process on a Zenoh bus.
+
+Kinds: ``taskmanager`` (the task tree manager, as ``cobench taskmanager``), ``social-force``
+(hand positions in, ``/social_force/<agent>`` out), ``hand-tracker`` (point clouds from an MCAP
+recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the rosbridge
+WebSocket gateway onto the bus), ``planner`` (hand samples and the task tree in,
+``/planner/decision`` out), and a scenario's two halves, ``sim`` (the workbench and the
+scripted human; the clock) and ``executive`` (the robot's executive, stepped by ``sim``): see
+``cobench.scenarios.distributed``.
+
+Every node joins the bus the same way. ``--listen`` (repeatable) is where it accepts
+connections: by default an ephemeral loopback port, so that peers told about it (Zenoh's gossip)
+can reach it; ``--connect`` (repeatable) is a peer to join through: by default
+``tcp/127.0.0.1:7447`` when neither is given. The task manager is the exception, with the
+defaults of ``cobench taskmanager`` (it listens on 7447 and connects nowhere). Listening
+anywhere but loopback needs ``--token`` (or ``$COBENCH_TOKEN``), checked before anything
+starts; with a token, peers without it cannot connect.
+
+SIGINT and SIGTERM stop a node cleanly (exit 0). Exit 2: it could not start (bad arguments,
+no token, the peer unreachable). Each prints one line starting with ``<kind> node ready:`` once
+it serves (the task manager: ``task tree manager:``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from cobench.apps.cli.tasktree import add_authenticate_argument, run_manager
+from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT, EPHEMERAL, BusOptions
+from cobench.scenarios.node_kinds import add_node_kinds
+
+_DESCRIPTION = (__doc__ or "").split("\n\n", 1)[-1].rstrip("\n")
+
+
+def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Register ``node`` (with one sub-command per kind) on the ``cobench`` parser."""
+    node = commands.add_parser(
+        "node",
+        help="run one runtime component as its own process over Zenoh",
+        description=_DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    configure(node)
+
+
+def configure(
+    parser: argparse.ArgumentParser,
+) -> argparse._SubParsersAction[argparse.ArgumentParser]:
+    """Add the kinds as sub-commands of ``parser``; their sub-commands (``choices``: each
+    kind's parser, in order)."""
+    kinds = parser.add_subparsers(dest="kind", metavar="KIND", required=True)
+
+    manager = kinds.add_parser(
+        "taskmanager",
+        help="the task tree manager (as cobench taskmanager)",
+        description="Serves /task_tree/adjust and /task_tree/get, publishes /task_tree/state "
+        "and /task_tree/events, persisting every accepted change to SQLite first.",
+    )
+    manager.add_argument("--task", default="construction", help="shipped task name or a path")
+    manager.add_argument("--db", type=Path, help="SQLite file (default: per-user data dir)")
+    bus_arguments(manager, f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})")
+    add_authenticate_argument(manager)
+    manager.set_defaults(handler=run_manager)
+
+    force = kinds.add_parser(
+        "social-force",
+        help="hand positions in, /social_force/<agent> out",
+        description="Estimates an agent's social force from its hand samples and publishes "
+        "the ellipse after every sample.",
+    )
+    force.add_argument("--agent", default="human", help="whose hand it is (default human)")
+    force.add_argument("--dims", type=int, choices=[2, 3], default=2, help="2: the table plane")
+    force.add_argument("--source", default="/hand/position", help="the hand topic")
+    force.add_argument(
+        "--lead", type=float, default=1.0, help="inertia steps the ellipse is projected (1)"
+    )
+    force.add_argument(
+        "--sim-time",
+        action="store_true",
+        help="simulation: also publish the estimate at every /clock tick (reliably)",
+    )
+    bus_arguments(force)
+    force.set_defaults(handler=run_social_force)
+
+    tracker = kinds.add_parser(
+        "hand-tracker",
+        help="point clouds in (MCAP recording or simulated Kinect), /hand/position out",
+        description="Tracks the gloved hand in every frame and publishes /hand/position. "
+        "--mcap plays a recording of sensor_msgs/PointCloud2 (in world coordinates) at its "
+        "own pace and exits 0 at its end (unless --loop); --sim renders the simulated "
+        "Kinect while a scripted human points at the blocks (MuJoCo, offscreen).",
+    )
+    source = tracker.add_mutually_exclusive_group(required=True)
+    source.add_argument("--mcap", type=Path, help="an MCAP file of PointCloud2 messages")
+    source.add_argument("--sim", action="store_true", help="the simulated Kinect (MuJoCo)")
+    tracker.add_argument("--topic", help="--mcap: the cloud topic (default: the first one)")
+    tracker.add_argument("--loop", action="store_true", help="--mcap: play it again at the end")
+    tracker.add_argument("--script", type=Path, help="--sim: a human script (YAML or JSON)")
+    tracker.add_argument("--rate", type=float, default=30.0, help="--sim: frames per second")
+    tracker.add_argument("--seed", type=int, default=0, help="--sim: the workbench's seed")
+    tracker.add_argument(
+        "--speed", type=float, default=1.0, help="times real time; 0: as fast as possible"
+    )
+    tracker.add_argument("--output", default="/hand/position", help="the hand topic")
+    bus_arguments(tracker)
+    tracker.set_defaults(handler=run_hand_tracker)
+
+    gateway = kinds.add_parser(
+        "gateway",
+        help="the rosbridge v2 WebSocket gateway onto the bus",
+        description="Serves rosbridge v2 (roslibjs, roslibpy) at ws://HOST:PORT/ for the "
+        "topics and services of docs/web.md. Beyond loopback, both the WebSocket and the "
+        "Zenoh side need --token (clients: ws://HOST:PORT/?token=SECRET).",
+    )
+    gateway.add_argument("--host", default="127.0.0.1", help="WebSocket address (loopback)")
+    gateway.add_argument("--port", type=int, default=9090, help="WebSocket port (9090)")
+    gateway.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        help="a web origin whose pages may connect (repeatable; e.g. http://127.0.0.1:8080)",
+    )
+    gateway.add_argument(
+        "--agent-key",
+        action="append",
+        default=[],
+        dest="agent_keys",
+        metavar="AGENT=KEY",
+        help="sign the web users' /task_tree/adjust calls as AGENT with KEY (cobench agent-key "
+        "AGENT), for a manager run with --authenticate, and refuse every agent not given "
+        "(repeatable; default: $COBENCH_GATEWAY_KEYS as AGENT=KEY,AGENT=KEY, which keeps the "
+        "keys out of the process list)",
+    )
+    bus_arguments(gateway)
+    gateway.set_defaults(handler=run_gateway)
+
+    planner = kinds.add_parser(
+        "planner",
+        help="hand samples and the task tree in, /planner/decision out",
+        description="Keeps the human's social force from the hand stream, follows the task "
+        "tree, scores the skill nodes' keyframes and publishes a RolePlanner decision after "
+        "every hand sample (/planner/decision); a quiet hand stream publishes "
+        '{"stale": true} on /planner/status.',
+    )
+    planner.add_argument(
+        "--mode", choices=["student", "peer", "instructor"], default="peer", help="behaviour"
+    )
+    planner.add_argument("--agent", default="robot", help="the deciding agent (robot)")
+    planner.add_argument("--role", help="act as holding this role while the tree shows none")
+    planner.add_argument("--seed", type=int, default=0, help="tie-breaking seed")
+    planner.add_argument(
+        "--order", help="instructor: skill node ids to teach, comma-separated (tree order)"
+    )
+    planner.add_argument(
+        "--stale-after",
+        type=float,
+        default=0.15,
+        help="seconds without a hand sample before /planner/status says stale (0.15)",
+    )
+    planner.add_argument("--min-force", type=float, help="student threshold (0.2)")
+    planner.add_argument("--abort-threshold", type=float, help="peer abort margin (0.3)")
+    planner.add_argument("--halt-threshold", type=float, help="peer halt level (-0.5)")
+    planner.add_argument("--trigger-threshold", type=float, help="instructor trigger (0.5)")
+    planner.add_argument("--source", default="/hand/position", help="the hand topic")
+    planner.add_argument("--library", help="skill library directory (default: shipped skills)")
+    bus_arguments(planner)
+    planner.set_defaults(handler=run_planner)
+
+    add_node_kinds(kinds, bus_arguments)  # sim and executive: a scenario's two halves
+    return kinds
+
+
+def bus_arguments(parser: argparse.ArgumentParser, listen_help: str | None = None) -> None:
+    """``--bus``, ``--listen``, ``--connect`` and ``--token``: how every kind joins the bus
+    (read back by :func:`bus_options`)."""
+    parser.add_argument("--bus", choices=["zenoh"], default="zenoh", help="transport (zenoh)")
+    parser.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        help=listen_help or f"endpoint to listen on (repeatable; default {EPHEMERAL})",
+    )
+    parser.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        help=f"peer to join through (repeatable; default {DEFAULT_ENDPOINT} when neither "
+        "--listen nor --connect is given)",
+    )
+    parser.add_argument(
+        "--token",
+        default=os.environ.get("COBENCH_TOKEN"),
+        help="shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
+        "which keeps it out of the process list)",
+    )
+
+
+def bus_options(args: argparse.Namespace) -> BusOptions:
+    """Where a node joins the bus, from its :func:`bus_arguments`."""
+    return BusOptions(listen=tuple(args.listen), connect=tuple(args.connect), token=args.token)
+
+
+def run_social_force(args: argparse.Namespace) -> int:
+    """``cobench node social-force``."""
+    from cobench.runtime.nodes.kinds import social_force
+
+    options = social_force.SocialForceOptions(
+        agent=args.agent,
+        dims=args.dims,
+        source=args.source,
+        lead=args.lead,
+        sim_time=args.sim_time,
+        bus=bus_options(args),
+    )
+    return social_force.run_social_force(options)
+
+
+def run_hand_tracker(args: argparse.Namespace) -> int:
+    """``cobench node hand-tracker``."""
+    from cobench.runtime.nodes.kinds import hand_tracker
+
+    options = hand_tracker.HandTrackerOptions(
+        mcap=args.mcap,
+        sim=args.sim,
+        topic=args.topic,
+        loop=args.loop,
+        script=args.script,
+        rate=args.rate,
+        seed=args.seed,
+        speed=args.speed,
+        output=args.output,
+        bus=bus_options(args),
+    )
+    return hand_tracker.run_hand_tracker(options)
+
+
+def run_gateway(args: argparse.Namespace) -> int:
+    """``cobench node gateway``."""
+    from cobench.runtime.nodes.kinds import gateway
+
+    options = gateway.GatewayOptions(
+        host=args.host,
+        port=args.port,
+        allow_origin=tuple(args.allow_origin),
+        agent_keys=tuple(args.agent_keys),
+        bus=bus_options(args),
+    )
+    return gateway.run_gateway(options)
+
+
+def run_planner(args: argparse.Namespace) -> int:
+    """``cobench node planner``."""
+    from cobench.runtime.nodes.kinds import planner
+
+    order = None if args.order is None else tuple(n.strip() for n in args.order.split(",") if n)
+    options = planner.PlannerOptions(
+        mode=args.mode,
+        agent=args.agent,
+        role=args.role,
+        seed=args.seed,
+        order=order,
+        stale_after=args.stale_after,
+        min_force=args.min_force,
+        abort_threshold=args.abort_threshold,
+        halt_threshold=args.halt_threshold,
+        trigger_threshold=args.trigger_threshold,
+        source=args.source,
+        library=args.library,
+        bus=bus_options(args),
+    )
+    return planner.run_planner(options)
