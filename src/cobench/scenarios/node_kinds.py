@@ -20,7 +20,7 @@ from cobench.scenarios.config import SCENARIOS, Policy
 @dataclass(frozen=True, slots=True)
 class EpisodeOptions:
     """The episode a ``sim`` and its ``executive`` node play, as their arguments give it
-    (checked when the node starts: ``cobench.scenarios.distributed.config_of``).
+    (checked when the node starts: ``cobench.scenarios.distributed.arguments.config_of``).
 
     Attributes:
         scenario: which figure (a name of ``SCENARIOS``).
@@ -138,7 +138,7 @@ def _bus_options(args: argparse.Namespace) -> BusOptions:
 
 
 def _run_sim_node(args: argparse.Namespace) -> int:
-    from cobench.scenarios.distributed import run_sim_node
+    from cobench.scenarios.distributed.sim_node import run_sim_node
 
     options = SimNodeOptions(
         episode=episode_options(args),
@@ -151,6 +151,6 @@ def _run_sim_node(args: argparse.Namespace) -> int:
 
 
 def _run_executive_node(args: argparse.Namespace) -> int:
-    from cobench.scenarios.distributed import run_executive_node
+    from cobench.scenarios.distributed.executive_node import run_executive_node
 
     return run_executive_node(ExecutiveNodeOptions(episode_options(args), _bus_options(args)))

@@ -1,0 +1,59 @@
+"""The scenario's configuration as the distributed run's command lines carry it, and the
+run's constants."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from cobench.scenarios.config import Policy, ScenarioConfig
+from cobench.scenarios.node_kinds import EpisodeOptions
+
+HUMAN = "human"
+
+STARTUP = 60.0
+"""Seconds the simulator waits for the other nodes to come up."""
+
+SIM_RESTARTS = 3
+"""Crashes of the sim node a distributed run comes back from; one more ends it (a crash that
+comes back every time, in the replay, would otherwise hold the run open for ever)."""
+
+
+# -- the scenario's configuration on a command line --------------------------------------------
+
+
+def scenario_arguments(config: ScenarioConfig) -> list[str]:
+    """The command-line form of ``config`` (its variation and dropout must be the defaults)."""
+    if (
+        config.hand_dropout is not None
+        or config.variation.to_dict() != type(config.variation)().to_dict()
+    ):
+        raise ValueError("a distributed run plays the nominal human: no variation, no dropout")
+    args = [config.scenario, "--seed", str(config.seed), "--policy", config.policy.value]
+    args += ["--max-time", repr(config.max_time)]
+    if config.order is not None:
+        args += ["--order", ",".join(config.order)]
+    return args
+
+
+def config_of(args: EpisodeOptions) -> ScenarioConfig:
+    """The episode the arguments describe; ``ValueError`` if they are inconsistent."""
+    order = None
+    if args.order is not None:
+        order = tuple(part.strip() for part in args.order.split(",") if part.strip())
+    return ScenarioConfig(
+        args.scenario,
+        seed=args.seed,
+        policy=Policy(args.policy),
+        order=order,
+        max_time=args.max_time,
+    )
+
+
+def summary(config: ScenarioConfig) -> dict[str, Any]:
+    return {
+        "scenario": config.scenario,
+        "seed": config.seed,
+        "policy": config.policy.value,
+        "order": None if config.order is None else list(config.order),
+        "max_time": config.max_time,
+    }

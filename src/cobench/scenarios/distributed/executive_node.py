@@ -1,0 +1,143 @@
+"""The executive node (``cobench node executive``): the scenario robot's executive served on the
+bus, stepped by the simulator node, and the publisher of its decisions."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Mapping
+from typing import Any
+
+from cobench.planning import Decision, Observation
+from cobench.runtime.bus import Bus
+from cobench.runtime.codec import MessageError
+from cobench.runtime.distributed import (
+    ExecutiveHost,
+    ForceFeed,
+    PatientTaskTree,
+    RemoteArm,
+)
+from cobench.runtime.nodes.messages import (
+    HAND_TOPIC,
+    decode_hand_position,
+)
+from cobench.runtime.recording.observation import HandWindows, publish_decision
+from cobench.runtime.recording.publisher import force_record
+from cobench.runtime.tasktree.client import TaskTreeClient
+from cobench.scenarios.config import Policy, ScenarioConfig
+from cobench.scenarios.distributed.arguments import (
+    HUMAN,
+    STARTUP,
+    config_of,
+    summary,
+)
+from cobench.scenarios.distributed.world import SnapshotWorld, world_state
+from cobench.scenarios.node_kinds import ExecutiveNodeOptions
+from cobench.scenarios.robot import ROBOT, plans_of, robot_executive, social_force_params
+from cobench.scene import layout
+
+
+def start_executive(bus: Bus, config: ScenarioConfig) -> ExecutiveHost:
+    """Serve the scenario robot's executive on ``bus`` (the task tree manager must be up)."""
+    tree = PatientTaskTree(TaskTreeClient(bus), patience=STARTUP)
+    plans = plans_of(tree.snapshot())
+    feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN)
+
+    def build(arms: Mapping[str, RemoteArm], world: dict[str, Any]) -> Any:
+        return robot_executive(
+            config, tree, plans, arms, SnapshotWorld(world), lambda: world_state(world)
+        )
+
+    host = ExecutiveHost(
+        bus,
+        ROBOT,
+        layout.ARM_NAMES,
+        build,
+        tree,
+        force=None if feed is None else feed.at,
+        status={"config": summary(config)},
+    )
+    decisions = DecisionPublisher(bus, host, social_force_params(config))
+    close = host.close
+
+    def close_all() -> None:
+        close()
+        decisions.close()
+        if feed is not None:
+            feed.close()
+
+    host.close = close_all  # type: ignore[method-assign]
+    return host
+
+
+class DecisionPublisher:
+    """Publishes each of the executive's decisions on ``/planner/decision`` and, with the
+    observation it was made from, on ``/planner/observation``, the hand samples of its force
+    window included (as an embedded recorded run does), so ``cobench record`` on the bus and
+    then ``cobench replay`` make the distributed run's decisions again.
+
+    The samples come from ``/hand/position``; before publishing, it waits (up to
+    ``timeout``) for the tick's newest sample, which the simulator published before the tick
+    (unless it is a restarted executive and the sample went out before it listened).
+    """
+
+    def __init__(self, bus: Bus, host: ExecutiveHost, params: Any, *, timeout: float = 3.0) -> None:
+        self.bus = bus
+        self.host = host
+        self.timeout = timeout
+        self.windows = HandWindows(params)
+        self._arrived = threading.Condition()
+        self._subscription = bus.subscribe(HAND_TOPIC, self._on_hand)
+        host.executive.on_decision = self.publish
+
+    def close(self) -> None:
+        """Stop publishing."""
+        self._subscription.close()
+        if self.host.executive.on_decision == self.publish:
+            self.host.executive.on_decision = None
+
+    def _on_hand(self, payload: bytes) -> None:
+        try:
+            hand = decode_hand_position(payload)
+        except MessageError:
+            return
+        with self._arrived:
+            newest = self.windows.newest(HUMAN)
+            if newest is not None and hand.t <= newest:
+                return  # a restarted simulator sending its tick again: had it
+            self.windows.add(HUMAN, hand.t, hand.position()[:2])
+            self._arrived.notify_all()
+
+    def publish(self, observation: Observation, decision: Decision) -> None:
+        """The decision, and its observation with the force as the samples it came from."""
+        request, first = self.host.request, self.host.first
+        wanted = None if request is None else request.sample_t
+        # A restarted executive: the samples up to its first tick's went out before it listened.
+        before_us = first.sample_t if first is not None and first.seq > 1 else None
+        if wanted is not None and before_us is not None and wanted <= before_us:
+            wanted = None
+
+        def arrived() -> bool:
+            newest = self.windows.newest(HUMAN)
+            return wanted is None or (newest is not None and newest >= wanted)
+
+        with self._arrived:
+            self._arrived.wait_for(arrived, self.timeout)
+            force = force_record(observation, self.windows)
+        publish_decision(self.bus, observation, decision, force)
+
+
+def run_executive_node(options: ExecutiveNodeOptions) -> int:
+    """The executive node until SIGINT or SIGTERM."""
+    from cobench.runtime.nodes.serve import NodeHandle, serve
+
+    holder: dict[str, ScenarioConfig] = {}
+
+    def check() -> None:
+        holder["config"] = config_of(options.episode)
+
+    def start(bus: Bus, stop: threading.Event) -> NodeHandle:
+        host = start_executive(bus, holder["config"])
+        return NodeHandle(host.close)
+
+    describe = f"{options.episode.scenario} robot executive"
+    return serve("executive", options.bus, start, describe, check)
