@@ -41,11 +41,11 @@ reported as failing (and still restarted).
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+from cobench.apps.cli import options
 from cobench.apps.cli.node import configure as configure_node
 from cobench.runtime.launch.spec import KindCheck, LaunchError, load_launch
 from cobench.runtime.launch.supervisor import Supervisor
@@ -63,11 +63,7 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("file", help="a launch file, or the name of a shipped one (workbench)")
-    parser.add_argument(
-        "--token",
-        default=os.environ.get("COBENCH_TOKEN"),
-        help="the bus's token when the file names none (default: $COBENCH_TOKEN)",
-    )
+    options.add_token(parser, "the bus's token when the file names none (default: $COBENCH_TOKEN)")
     parser.add_argument(
         "--check", action="store_true", help="check the file, print the commands, start nothing"
     )

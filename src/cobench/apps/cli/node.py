@@ -24,9 +24,9 @@ it serves (the task manager: ``task tree manager:``).
 from __future__ import annotations
 
 import argparse
-import os
 from pathlib import Path
 
+from cobench.apps.cli import options
 from cobench.apps.cli.tasktree import add_authenticate_argument, run_manager
 from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT, EPHEMERAL, BusOptions
 from cobench.scenarios.node_kinds import add_node_kinds
@@ -189,10 +189,9 @@ def bus_arguments(parser: argparse.ArgumentParser, listen_help: str | None = Non
         help=f"peer to join through (repeatable; default {DEFAULT_ENDPOINT} when neither "
         "--listen nor --connect is given)",
     )
-    parser.add_argument(
-        "--token",
-        default=os.environ.get("COBENCH_TOKEN"),
-        help="shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
+    options.add_token(
+        parser,
+        "shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
         "which keeps it out of the process list)",
     )
 

@@ -8,6 +8,7 @@ import os
 import sys
 from pathlib import Path
 
+from cobench.apps.cli import options
 from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT, BusOptions
 
 
@@ -46,10 +47,9 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help=f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
     )
     manager.add_argument("--connect", action="append", default=[], help="peer to connect to")
-    manager.add_argument(
-        "--token",
-        default=os.environ.get("COBENCH_TOKEN"),
-        help="shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
+    options.add_token(
+        manager,
+        "shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
         "which keeps it out of the process list)",
     )
     add_authenticate_argument(manager)
@@ -63,12 +63,8 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     tasks.add_argument("op", choices=["show", "claim", "release", "start", "complete", "fail"])
     tasks.add_argument("node", nargs="?", help="node id (all ops but show)")
     tasks.add_argument("--agent", help="the agent acting (all ops but show)")
-    tasks.add_argument("--connect", default=DEFAULT_ENDPOINT, help="the manager's endpoint")
-    tasks.add_argument(
-        "--token",
-        default=os.environ.get("COBENCH_TOKEN"),
-        help="the manager's token, if it has one (default: $COBENCH_TOKEN)",
-    )
+    options.add_connect(tasks, "the manager's endpoint", default=DEFAULT_ENDPOINT)
+    options.add_token(tasks, "the manager's token, if it has one (default: $COBENCH_TOKEN)")
     tasks.add_argument(
         "--agent-key",
         default=os.environ.get("COBENCH_AGENT_KEY"),
