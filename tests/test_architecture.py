@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 LINT_IMPORTS = Path(sys.executable).with_name("lint-imports")
 
@@ -39,31 +41,33 @@ def test_the_tree_keeps_its_layers() -> None:
     assert "Contracts: 2 kept, 0 broken." in result.stdout, result.stdout
 
 
-def test_an_upward_import_inside_a_function_breaks_the_contract(tmp_path: Path) -> None:
+SNEAKY = "\n\ndef _sneaky() -> object:\n    from cobench.apps.cli import main\n\n    return main\n"
+
+
+@pytest.mark.parametrize(
+    ("module", "added", "chain"),
+    [
+        # inside a function: only a checker that reads every import statement sees it
+        ("socialforce/field.py", SNEAKY, "cobench.socialforce.field -> cobench.apps.cli"),
+        (
+            "runtime/clock.py",
+            "\n\nimport cobench.scenarios.config  # noqa: E402\n",
+            "cobench.runtime.clock -> cobench.scenarios.config",
+        ),
+        # the core loading the simulator breaks the forbidden contract
+        (
+            "planning/planner.py",
+            "\n\nimport mujoco  # noqa: E402\n",
+            "cobench.planning.planner -> mujoco",
+        ),
+    ],
+)
+def test_an_import_against_the_layers_breaks_the_contract(
+    tmp_path: Path, module: str, added: str, chain: str
+) -> None:
     root = _copy(tmp_path)
-    field = root / "src" / "cobench" / "socialforce" / "field.py"
-    field.write_text(
-        field.read_text()
-        + "\n\ndef _sneaky() -> object:\n    from cobench.apps.cli import main\n\n    return main\n"
-    )
+    path = root / "src" / "cobench" / module
+    path.write_text(path.read_text() + added)
     result = _lint_imports(root)
     assert result.returncode != 0, result.stdout
-    assert "cobench.socialforce.field -> cobench.apps.cli" in result.stdout, result.stdout
-
-
-def test_the_runtime_importing_a_scenario_breaks_the_contract(tmp_path: Path) -> None:
-    root = _copy(tmp_path)
-    clock = root / "src" / "cobench" / "runtime" / "clock.py"
-    clock.write_text(clock.read_text() + "\n\nimport cobench.scenarios.config  # noqa: E402\n")
-    result = _lint_imports(root)
-    assert result.returncode != 0, result.stdout
-    assert "cobench.runtime.clock -> cobench.scenarios.config" in result.stdout, result.stdout
-
-
-def test_the_core_importing_the_simulator_breaks_the_contract(tmp_path: Path) -> None:
-    root = _copy(tmp_path)
-    planner = root / "src" / "cobench" / "planning" / "planner.py"
-    planner.write_text(planner.read_text() + "\n\nimport mujoco  # noqa: E402\n")
-    result = _lint_imports(root)
-    assert result.returncode != 0, result.stdout
-    assert "cobench.planning.planner -> mujoco" in result.stdout, result.stdout
+    assert chain in result.stdout, result.stdout
