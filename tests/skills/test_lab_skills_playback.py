@@ -1,4 +1,4 @@
-"""The authors' 26 lab skills (``shared/data/shl-skills``, DESIGN.md §4) played on our
+"""The authors' 26 lab skills (``tests/data/shl-skills``) played on our
 simulated left arm.
 
 A file *plays* when its values are within our joint and finger limits, the executor reaches
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from labdata import EXPECTED_FILES, FILES, LAB_SKILLS
 
 from cobench.sim.workbench import Workbench
 from cobench.skills.executor import ExecutionState, SkillExecutor, check_playable
@@ -20,8 +21,6 @@ from cobench.skills.features import feature_arm
 from cobench.skills.model import Skill
 from cobench.skills.shl import import_shl
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared"
-LAB_SKILLS = SHARED / "data" / "shl-skills"
 ARM = "left_arm"
 TIMEOUT = 60.0
 """Simulated seconds any one file may take (the longest takes about 19 s)."""
@@ -35,12 +34,11 @@ CANNOT_PLAY = {
 
 
 def lab_files() -> list[Path]:
-    if not LAB_SKILLS.is_dir():
+    if not FILES:
         pytest.fail(
-            f"the lab skills are missing: expected the 26 .skill files of hayesbh/SHLLeapMotion "
-            f"in {LAB_SKILLS} (shared/ next to the repository root)"
+            f"the lab skills are missing: expected {EXPECTED_FILES} .skill files in {LAB_SKILLS}"
         )
-    return sorted(LAB_SKILLS.glob("*.skill"))
+    return FILES
 
 
 @dataclass

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from labdata import FILES, lab
 
 from cobench.skills import library as library_module
 from cobench.skills.library import (
@@ -25,17 +26,6 @@ from cobench.skills.library import (
 )
 from cobench.skills.model import Skill, SkillError, SkillState, Transition
 from cobench.skills.shl import dumps_shl, import_shl
-
-REPO = Path(__file__).resolve().parents[2]
-SHL_DIR = REPO.parent / "shared" / "data" / "shl-skills"
-FILES = sorted(SHL_DIR.glob("*.skill"))
-
-
-def lab(name: str) -> Path:
-    path = SHL_DIR / name
-    if not path.is_file():
-        pytest.fail(f"missing lab skill file {path} (the shared/ folder beside the repository)")
-    return path
 
 
 def made(name: str = "Reach", count: float = 2.0) -> Skill:

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from labdata import EXPECTED_FILES, FILES, LAB_SKILLS, lab
 
 from cobench.robot.kinematics import tcp_position
 from cobench.skills.model import Skill, SkillError, SkillState, Transition, reinforce
@@ -28,26 +29,12 @@ from cobench.skills.shl import (
     shl_document,
 )
 
-REPO = Path(__file__).resolve().parents[2]
-SHL_DIR = REPO.parent / "shared" / "data" / "shl-skills"
-FILES = sorted(SHL_DIR.glob("*.skill"))
-EXPECTED_FILES = 26
-
 
 def lab_file(path: Path | None) -> Path:
     """``path``, or a failure saying where the data should be (never a skip)."""
     if path is None:
-        pytest.fail(
-            f"the lab's skill files are missing: expected {EXPECTED_FILES} .skill files in "
-            f"{SHL_DIR} (the shared/ folder beside the repository)"
-        )
+        pytest.fail(f"the lab's skill files are missing: expected {EXPECTED_FILES} in {LAB_SKILLS}")
     return path
-
-
-def lab(name: str) -> Path:
-    """The lab file ``name`` (a failure if the shared data is missing)."""
-    path = SHL_DIR / name
-    return lab_file(path if path.is_file() else None)
 
 
 FILE_PARAMS = [pytest.param(p, id=p.stem) for p in FILES] or [pytest.param(None, id="missing")]
@@ -55,7 +42,7 @@ JOINTS = [f"left_arm_joint_{k}" for k in range(1, 6)]
 
 
 def test_the_lab_files_are_all_there() -> None:
-    assert SHL_DIR.is_dir(), f"missing {SHL_DIR}: the shared/ folder must be beside the repo"
+    assert LAB_SKILLS.is_dir(), f"missing {LAB_SKILLS}"
     assert len(FILES) == EXPECTED_FILES, [p.name for p in FILES]
 
 
@@ -115,7 +102,7 @@ def test_end_effector_is_forward_kinematics_on_the_workbench() -> None:
         assert state.end_effector is not None
         world = tcp_position(q, base=base_pose("left_arm"))
         np.testing.assert_allclose(state.end_effector, world, atol=1e-12)
-    right = import_shl(SHL_DIR / "LeftPickup.skill", {"GLaDOS": "right_arm"})
+    right = import_shl(lab("LeftPickup.skill"), {"GLaDOS": "right_arm"})
     first = next(iter(right.states.values()))
     q = [first.values[f"right_arm_joint_{k}"] for k in range(1, 6)]
     np.testing.assert_allclose(first.end_effector, tcp_position(q, base=base_pose("right_arm")))

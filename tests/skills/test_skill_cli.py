@@ -9,20 +9,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from labdata import FILES, lab
 
 from cobench.skills.library import SkillLibrary
 from cobench.skills.shl import import_shl
-
-REPO = Path(__file__).resolve().parents[2]
-SHL_DIR = REPO.parent / "shared" / "data" / "shl-skills"
-FILES = sorted(SHL_DIR.glob("*.skill"))
-
-
-def lab(name: str) -> Path:
-    path = SHL_DIR / name
-    if not path.is_file():
-        pytest.fail(f"missing lab skill file {path} (the shared/ folder beside the repository)")
-    return path
 
 
 @pytest.fixture
