@@ -102,6 +102,8 @@ def test_an_episode_calls_a_registered_scenarios_hooks_in_order(
     assert result.events[-1]["type"] == "complete"
     assert result.events[-1]["node"] == "half_a_second"
     assert result.sim_time == pytest.approx(0.5, abs=0.15)
+    assert SCENARIOS["half_second"] is Mode.PEER, "the suite's views follow the registry"
+    assert MODE_SCENARIOS[Mode.PEER] == "fig5", "the first scenario of a mode stays its own"
     robot_events = [e for e in result.events if e["agent"] == "robot"]
     assert robot_events, "the robot acted"
     assert min(e["t"] for e in robot_events) >= 0.2 - TICK, "the robot starts at robot_start"

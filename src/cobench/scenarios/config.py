@@ -19,18 +19,20 @@ from typing import Any
 import numpy as np
 
 from cobench.planning import Mode
-from cobench.scenarios.registry import REGISTRY, for_mode, scenario
+from cobench.scenarios.registry import MODE_SCENARIOS, SCENARIOS, scenario
 from cobench.scene.layout import BLOCK_NAMES
+
+__all__ = [
+    "CONFLICT_DISTANCE",
+    "MODE_SCENARIOS",
+    "SCENARIOS",
+    "EpisodeMetrics",
+    "Policy",
+    "ScenarioConfig",
+    "ScenarioResult",
+    "Variation",
+]
 from cobench.validation import finite_above
-
-SCENARIOS: Mapping[str, Mode] = {name: spec.mode for name, spec in REGISTRY.items()}
-"""Scenario name -> the robot's mode in it (paper Figs. 4, 5 and 6), read from the registry
-(``cobench.scenarios.registry``) when this module is loaded."""
-
-MODE_SCENARIOS: Mapping[Mode, str] = {
-    mode: for_mode(mode).name for mode in dict.fromkeys(SCENARIOS.values())
-}
-"""Mode -> the (first registered) scenario that exercises it."""
 
 BLOCK_SHIFT_LIMIT = 0.025
 """Largest block displacement (m, per axis) a sampled variation applies: the shipped skills

@@ -11,7 +11,7 @@ of its own without touching this one.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING
@@ -54,6 +54,42 @@ REGISTRY: Mapping[str, ScenarioSpec] = MappingProxyType(_REGISTRY)
 """Every registered scenario by name, in registration order (read-only)."""
 
 
+class _ModeOfScenario(Mapping[str, Mode]):
+    """Scenario name -> the robot's mode in it, read from the registry each time."""
+
+    def __getitem__(self, name: str) -> Mode:
+        return _REGISTRY[name].mode
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_REGISTRY)
+
+    def __len__(self) -> int:
+        return len(_REGISTRY)
+
+
+class _ScenarioOfMode(Mapping[Mode, str]):
+    """Mode -> the first registered scenario that exercises it, read from the registry."""
+
+    def __getitem__(self, mode: Mode) -> str:
+        for spec in _REGISTRY.values():
+            if spec.mode is mode:
+                return spec.name
+        raise KeyError(mode)
+
+    def __iter__(self) -> Iterator[Mode]:
+        return iter(dict.fromkeys(spec.mode for spec in _REGISTRY.values()))
+
+    def __len__(self) -> int:
+        return len({spec.mode for spec in _REGISTRY.values()})
+
+
+SCENARIOS: Mapping[str, Mode] = _ModeOfScenario()
+"""Scenario name -> the robot's mode in it (paper Figs. 4, 5 and 6), always the registry's."""
+
+MODE_SCENARIOS: Mapping[Mode, str] = _ScenarioOfMode()
+"""Mode -> the (first registered) scenario that exercises it, always the registry's."""
+
+
 def register(spec: ScenarioSpec) -> ScenarioSpec:
     """Add ``spec`` to the suite; ``ValueError`` if its name is taken or malformed."""
     if not spec.name or not spec.name.replace("_", "").replace("-", "").isalnum():
@@ -75,11 +111,11 @@ def scenario(name: str) -> ScenarioSpec:
 
 
 def for_mode(mode: Mode) -> ScenarioSpec:
-    """The first scenario that exercises ``mode``."""
-    for spec in _REGISTRY.values():
-        if spec.mode is mode:
-            return spec
-    raise ValueError(f"no scenario exercises the {mode.value} mode")
+    """The first scenario that exercises ``mode``; ``ValueError`` if none does."""
+    name = MODE_SCENARIOS.get(mode)
+    if name is None:
+        raise ValueError(f"no scenario exercises the {mode.value} mode")
+    return _REGISTRY[name]
 
 
 register(
