@@ -87,10 +87,10 @@ a distributed run."""
 
 
 class Episode:
-    """The parts of one episode and its loop, a tick at a time.
-
-    ``run_scenario`` plays it to the end at once; the live demo steps it in real time and
-    publishes what happens. Args:
+    """The parts of one episode and its loop: :meth:`step` is one tick, calling the
+    scenario's hooks (``cobench.scenarios.hooks``) in their fixed order; :meth:`run` is the
+    loop every kind of run plays (``run_scenario`` at once, the demo paced to the wall clock,
+    the distributed simulator node publishing the clock). Args:
         config: what to play.
         database: the task tree manager's SQLite file (an existing one is replaced).
         bus: the bus the manager serves on and the agents talk over (a fresh in-process
