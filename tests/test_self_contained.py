@@ -13,7 +13,7 @@ PATTERNS = re.compile(
     "|".join(
         [
             rf"\.\./{OUTSIDE}\b",  # up and into it
-            rf"(?<![\w.-]){OUTSIDE}/(?:data|paper|DESIGN)",  # a path into it from beside the repository
+            rf"(?<![\w.-]){OUTSIDE}/(?:data|paper|DESIGN)",  # a path into it
             rf"/\s*[\"']{OUTSIDE}[\"']",  # a pathlib join onto it
         ]
     )

@@ -37,9 +37,8 @@ def positive(owner: str, name: str, value: object, *, numpy_scalars: bool = Fals
     """``value`` as a float, when it is a finite number > 0 (``numpy_scalars``: any numpy
     integer or floating scalar counts as a number too); else ``ValueError``:
     ``<owner>.<name> must be a finite number > 0, got <value>``."""
-    if numpy_scalars and is_finite_real(value) and value > 0:
-        return float(value)
-    if is_finite_number(value) and value > 0:
+    accepted = is_finite_real if numpy_scalars else is_finite_number
+    if accepted(value) and value > 0:
         return float(value)
     raise ValueError(f"{owner}.{name} must be a finite number > 0, got {value!r}")
 

@@ -2,8 +2,8 @@
 stamps, a simulation's seconds) play out at ``speed`` times real time.
 
 One pacer for the project: the hand tracker node plays an MCAP recording or the simulated
-Kinect with it, and anything else that replays or simulates in real time can use it the same
-way.
+Kinect with it, the real-time episode of the demo (``cobench.scenarios.realtime``) and the
+training service's skill playback pace the simulation with it.
 """
 
 from __future__ import annotations

@@ -29,7 +29,8 @@ from pathlib import Path
 from cobench.apps.cli import options
 from cobench.apps.cli.tasktree import add_authenticate_argument, run_manager
 from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT, EPHEMERAL, BusOptions
-from cobench.scenarios.node_kinds import add_node_kinds
+from cobench.scenarios.config import SCENARIOS, Policy
+from cobench.scenarios.node_kinds import EpisodeOptions, ExecutiveNodeOptions, SimNodeOptions
 
 _DESCRIPTION = (__doc__ or "").split("\n\n", 1)[-1].rstrip("\n")
 
@@ -168,8 +169,62 @@ def configure(
     bus_arguments(planner)
     planner.set_defaults(handler=run_planner)
 
-    add_node_kinds(kinds, bus_arguments)  # sim and executive: a scenario's two halves
+    add_scenario_kinds(kinds)
     return kinds
+
+
+def add_scenario_kinds(kinds: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``sim`` and ``executive``, a scenario's two halves, to the ``cobench node`` kinds."""
+    sim = kinds.add_parser(
+        "sim",
+        help="the simulated workbench and scripted human of a scenario; the clock",
+        description="Plays a scenario's episode (MuJoCo workbench, scripted human) with the "
+        "other nodes: publishes /clock and /hand/position every tick and steps the executive "
+        "node in lockstep. Waits for a task tree manager with a fresh tree, the executive "
+        "node (same scenario arguments) and, unless --policy random, a social force node "
+        "with --sim-time. Writes the episode's JSON (as cobench run --json) to --result and "
+        "exits 0 once the episode has ended.",
+    )
+    add_scenario_arguments(sim)
+    sim.add_argument("--result", type=Path, help="where to write the episode's JSON")
+    sim.add_argument(
+        "--journal",
+        type=Path,
+        help="the episode's journal: a sim node started again on it (after a crash) "
+        "replays the episode to where the last one died and goes on; a journal of "
+        "another episode is refused",
+    )
+    sim.add_argument(
+        "--wait-for-recorder",
+        action="store_true",
+        help="before the first tick, also wait for cobench record (/recorder/status), so the "
+        "recording has the whole episode",
+    )
+    bus_arguments(sim)
+    sim.set_defaults(handler=run_sim)
+
+    executive = kinds.add_parser(
+        "executive",
+        help="the robot's cooperative executive of a scenario, stepped by the sim node",
+        description="Serves /executive/robot/tick: the robot's planner and executive, "
+        "driving the sim node's arms and the task tree, on the social force node's estimate "
+        "for each tick. Takes the sim node's scenario arguments.",
+    )
+    add_scenario_arguments(executive)
+    bus_arguments(executive)
+    executive.set_defaults(handler=run_executive)
+
+
+def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
+    """The episode's arguments, shared by the ``sim`` and ``executive`` kinds (read back by
+    :func:`episode_options`)."""
+    parser.add_argument("scenario", choices=tuple(SCENARIOS), help="which figure")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
+    parser.add_argument(
+        "--policy", choices=[p.value for p in Policy], default="social", help="who decides"
+    )
+    parser.add_argument("--max-time", type=float, default=120.0, help="simulated seconds")
+    parser.add_argument("--order", help="fig6: skill node ids to teach, comma-separated")
 
 
 def bus_arguments(parser: argparse.ArgumentParser, listen_help: str | None = None) -> None:
@@ -270,3 +325,35 @@ def run_planner(args: argparse.Namespace) -> int:
         bus=bus_options(args),
     )
     return planner.run_planner(options)
+
+
+def episode_options(args: argparse.Namespace) -> EpisodeOptions:
+    """The episode of :func:`add_scenario_arguments`'s arguments."""
+    return EpisodeOptions(
+        scenario=args.scenario,
+        seed=args.seed,
+        policy=args.policy,
+        max_time=args.max_time,
+        order=args.order,
+    )
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    """``cobench node sim``."""
+    from cobench.scenarios.distributed.sim_node import run_sim_node
+
+    options = SimNodeOptions(
+        episode=episode_options(args),
+        result=args.result,
+        journal=args.journal,
+        wait_for_recorder=args.wait_for_recorder,
+        bus=bus_options(args),
+    )
+    return run_sim_node(options)
+
+
+def run_executive(args: argparse.Namespace) -> int:
+    """``cobench node executive``."""
+    from cobench.scenarios.distributed.executive_node import run_executive_node
+
+    return run_executive_node(ExecutiveNodeOptions(episode_options(args), bus_options(args)))

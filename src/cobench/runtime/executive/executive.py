@@ -1,4 +1,4 @@
-"""The cooperative executive of one robot agent (paper §III-B, DESIGN.md §1 data flow).
+"""The cooperative executive of one robot agent (paper §III-B).
 
 Each control tick it reads what the robot senses (the other agents' social force, how fresh
 the hand stream is, how close the hand is to each arm), asks the planner for a decision at
@@ -204,7 +204,7 @@ class CooperativeExecutive:
                 state = executor.update(t)
             except Exception as error:  # the controller broke: stop it, end the job once
                 self._event("fail", job.node, arm=arm, reason=f"the controller raised: {error}")
-                self._drop_broken(arm, t)
+                self._drop_broken(arm)
                 self._finish_failed(job, str(error))
                 continue
             if state is ExecutionState.DONE:
@@ -213,7 +213,7 @@ class CooperativeExecutive:
                 self._event("fail", job.node, arm=arm, reason=executor.reason)
                 self._finish_failed(job, executor.reason)
 
-    def _drop_broken(self, arm: str, t: float) -> None:
+    def _drop_broken(self, arm: str) -> None:
         """After ``arm``'s controller raised: try to stop it, and give the arm a fresh
         executor so the broken execution never counts as running again."""
         try:

@@ -34,6 +34,7 @@ from cobench.runtime.endpoints import (
     require_token_beyond_loopback,
 )
 from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT
+from cobench.validation import is_finite_number
 
 KindCheck = Callable[[Sequence[str]], None]
 """Checks a ``kind`` node's ``args``: ``ValueError`` saying what is wrong with them."""
@@ -203,11 +204,7 @@ def parse_launch(
     except EndpointError as error:
         raise LaunchError(f"{source}: {error}") from None
     stop_timeout = document.get("stop_timeout", 5.0)
-    if (
-        isinstance(stop_timeout, bool)
-        or not isinstance(stop_timeout, int | float)
-        or not (math.isfinite(stop_timeout) and stop_timeout > 0)
-    ):
+    if not (is_finite_number(stop_timeout) and stop_timeout > 0):
         raise LaunchError(f"{source}: 'stop_timeout' must be a number of seconds > 0")
     backoff_doc = document.get("backoff", {})
     if not isinstance(backoff_doc, dict):

@@ -57,13 +57,13 @@ class BusOptions:
         return ZenohOptions(listen=listen, connect=connect, token=self.token)
 
 
+@dataclass(frozen=True, slots=True)
 class NodeHandle:
     """What a node's ``start`` gives back to :func:`serve`: how to stop it, and an event set
     when it ended by itself (``None``: it runs until stopped)."""
 
-    def __init__(self, close: Callable[[], None], done: threading.Event | None = None) -> None:
-        self.close = close
-        self.done = done
+    close: Callable[[], None]
+    done: threading.Event | None = None
 
 
 StartNode = Callable[["Bus", threading.Event], NodeHandle]

@@ -9,7 +9,6 @@ what was wrong and what is expected; it changes nothing.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
@@ -20,6 +19,7 @@ from cobench.runtime.training.session import CommandError
 from cobench.scene import layout
 from cobench.skills.model import SkillError
 from cobench.skills.trainer import TrainerError
+from cobench.validation import is_finite_number
 
 log = logging.getLogger(__name__)
 
@@ -80,7 +80,7 @@ def check_fields(
 
 def number(value: Any, what: str) -> float:
     """``value`` as a finite float (never a JSON boolean)."""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+    if not is_finite_number(value):
         raise RequestError(f"{what} must be a finite number, got {value!r}")
     return float(value)
 

@@ -2,17 +2,20 @@
 
 A play runs on the service's worker thread until the skill ends, is stopped
 (``/skills/stop``) or runs past its timeout, publishing the bench's state as it goes, as
-``tools/teach_construction_skills.py`` plays skills. It may be paced to a simulated speed.
+``tools/teach_construction_skills.py`` plays skills. It may be paced to a simulated speed (by
+the runtime's :class:`~cobench.runtime.pacing.Pacer`, which a stop cuts short).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from cobench.runtime.pacing import Pacer
 from cobench.runtime.training.bench import TrainingBench
 from cobench.runtime.training.catalog import SkillCatalog
 from cobench.runtime.training.messages import RequestError, arm_name, check_fields
@@ -56,7 +59,7 @@ class SkillPlayer:
         bench: the training bench.
         catalog: where skills are looked up.
         pacing: the play's speed and timeout.
-        abort_requested: whether the play under way should stop now.
+        abort: set when the play under way should stop.
     """
 
     def __init__(
@@ -64,12 +67,12 @@ class SkillPlayer:
         bench: TrainingBench,
         catalog: SkillCatalog,
         pacing: Pacing,
-        abort_requested: Callable[[], bool],
+        abort: threading.Event,
     ) -> None:
         self.bench = bench
         self.catalog = catalog
         self.pacing = pacing
-        self._abort_requested = abort_requested
+        self._abort = abort
 
     def play(self, request: dict[str, Any]) -> dict[str, Any]:
         """``/skills/play``: play the skill's path."""
@@ -114,21 +117,19 @@ class SkillPlayer:
         )
         executor.start(played, workbench.time, keyframes)  # SkillError: nothing moved
         self.bench.arm, self.bench.playing = arm, skill.name
-        speed = self.pacing.speed
+        pacer = Pacer(self.pacing.speed or 0.0, self._abort)
         try:
             self.bench.changed()
             deadline = workbench.time + self.pacing.timeout
-            wall0, sim0, published = time.monotonic(), workbench.time, time.monotonic()
+            pacer.wait_for(workbench.time)  # the origin: the play's start
+            published = time.monotonic()
             while executor.active and workbench.time < deadline:
-                if self._abort_requested():
+                if self._abort.is_set():
                     executor.abort(workbench.time)
                     break
                 workbench.step(0.01)
                 executor.update(workbench.time)
-                if speed is not None:
-                    ahead = wall0 + (workbench.time - sim0) / speed - time.monotonic()
-                    if ahead > 0:
-                        time.sleep(ahead)
+                pacer.wait_for(workbench.time)
                 if time.monotonic() - published >= PUBLISH_PERIOD:
                     published = time.monotonic()
                     self.bench.changed()

@@ -110,7 +110,7 @@ class TrainingService:
         self._bench = TrainingBench(bus, seed)
         self._worker = BenchWorker(playing=lambda: self._bench.playing)
         teaching = Teaching(self._bench, library)
-        player = SkillPlayer(self._bench, catalog, pacing, lambda: self._worker.abort_requested)
+        player = SkillPlayer(self._bench, catalog, pacing, self._worker.abort)
         inline: dict[str, Work] = {
             FEATURES: self._features,
             GET: self._get,

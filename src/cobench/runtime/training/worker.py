@@ -60,9 +60,10 @@ class BenchWorker:
         self._thread.start()
 
     @property
-    def abort_requested(self) -> bool:
-        """Whether the play under way should stop (``/skills/stop``, or closing)."""
-        return self._abort.is_set()
+    def abort(self) -> threading.Event:
+        """Set while the play under way should stop (``/skills/stop``, or closing); cleared
+        when a play is queued with none queued or running before it."""
+        return self._abort
 
     def handler(self, service: str, work: Work, play: bool = False) -> ServiceHandler:
         """A handler passing the request to the worker, which replies; ``play``: the work

@@ -120,16 +120,17 @@ def _play_mcap(
 
     node = HandTrackerNode(bus, HandTracker(), topic=options.output)
     pace = Pacer(options.speed, stop)
-    state = {"source": McapCloudSource(path, options.topic)}
+    source = McapCloudSource(path, options.topic)
 
     def frame() -> bool:
-        cloud = state["source"]()
+        nonlocal source
+        cloud = source()
         if cloud is None:
-            state["source"].close()
+            source.close()
             if not options.loop:
                 print(f"end of {path}: {node.published} hand messages", flush=True)
                 return False
-            state["source"] = McapCloudSource(path, options.topic)
+            source = McapCloudSource(path, options.topic)
             node.tracker = HandTracker()
             pace.reset()
             return True
@@ -161,12 +162,13 @@ def _play_sim(options: HandTrackerOptions, bus: Bus, stop: threading.Event) -> C
     node = HandTrackerNode(bus, tracker, topic=options.output)
     pace = Pacer(options.speed, stop)
     period = 1.0 / options.rate
-    state = {"human": SimulatedHuman(bench, script, rng)}
+    human = SimulatedHuman(bench, script, rng)
 
     def frame() -> bool:
-        if state["human"].finished:
-            state["human"] = SimulatedHuman(bench, script, rng)
-        state["human"].update()
+        nonlocal human
+        if human.finished:
+            human = SimulatedHuman(bench, script, rng)
+        human.update()
         bench.step(period)
         pace.wait_for(bench.time)
         if not stop.is_set():

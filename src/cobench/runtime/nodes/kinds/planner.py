@@ -63,22 +63,24 @@ def run_planner(options: PlannerOptions) -> int:
         if value is not None
     }
     order = None if options.order is None else list(options.order)
-    holder: dict[str, PlannerParams] = {}
+    params: PlannerParams | None = None  # made by check, before the bus opens
 
     def check() -> None:
-        holder["params"] = PlannerParams(**thresholds)
+        nonlocal params
+        params = PlannerParams(**thresholds)
         if not (options.stale_after > 0):
             raise ValueError(f"--stale-after must be > 0 s, got {options.stale_after}")
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
         from cobench.runtime.nodes.planner import PlannerNode
 
+        assert params is not None
         node = PlannerNode(
             bus,
             options.mode,
             agent=options.agent,
             role=options.role,
-            params=holder["params"],
+            params=params,
             seed=options.seed,
             preferred_order=order,
             stale_after=options.stale_after,

@@ -52,46 +52,39 @@ def run_taskmanager(options: TaskManagerOptions) -> int:
     authenticator = None
     given = options.auth_secret
     if given and not options.authenticate:
-        print(
-            "cobench taskmanager: --auth-secret without --authenticate: this manager would "
-            "authenticate no one; add --authenticate, or leave the secret out",
-            file=sys.stderr,
+        return _refuse(
+            "--auth-secret without --authenticate: this manager would authenticate no one; "
+            "add --authenticate, or leave the secret out"
         )
-        return 2
     if options.authenticate:
         secret = given or os.environ.get("COBENCH_AUTH_SECRET")
         if not secret:
-            print(
-                "cobench taskmanager: --authenticate needs the agents' secret, from which their "
-                "keys are derived: give --auth-secret SECRET (or set $COBENCH_AUTH_SECRET), "
-                "one that only this manager and the operator hold",
-                file=sys.stderr,
+            return _refuse(
+                "--authenticate needs the agents' secret, from which their keys are derived: "
+                "give --auth-secret SECRET (or set $COBENCH_AUTH_SECRET), one that only this "
+                "manager and the operator hold"
             )
-            return 2
         try:
             authenticator = AgentAuthenticator(check_secret(secret, options.bus.token))
         except ValueError as error:
-            print(f"cobench taskmanager: {error}", file=sys.stderr)
-            return 2
+            return _refuse(error)
     try:
         zenoh = ZenohOptions(listen=listen, connect=options.bus.connect, token=options.bus.token)
         definition = load_task_definition(options.task)
     except (EndpointError, TaskDefinitionError, FileNotFoundError) as error:
-        print(f"cobench taskmanager: {error}", file=sys.stderr)
-        return 2
+        return _refuse(error)
     db = options.db or default_task_db(definition.name)
     try:
         store = TaskStore(db)
         manager_bus = ZenohBus(zenoh)
     except (ConnectionError, OSError) as error:
-        print(f"cobench taskmanager: {error}", file=sys.stderr)
-        return 2
+        return _refuse(error)
     try:
         manager = TaskTreeManager(definition, store, manager_bus, authenticator=authenticator)
     except StoreError as error:
-        print(f"cobench taskmanager: {error}", file=sys.stderr)
+        refused = _refuse(error)
         manager_bus.close()
-        return 2
+        return refused
     with stop_on_signals() as stop, manager:
         print(
             f"task tree manager: task {definition.name!r} at version {manager.version}, "
@@ -103,3 +96,9 @@ def run_taskmanager(options: TaskManagerOptions) -> int:
     manager_bus.close()
     store.close()
     return 0
+
+
+def _refuse(why: object) -> int:
+    """Say on stderr why the manager cannot start: its exit code, 2."""
+    print(f"cobench taskmanager: {why}", file=sys.stderr)
+    return 2
