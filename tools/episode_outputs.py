@@ -8,6 +8,9 @@ seeds 0-4, embedded and ``--distributed`` (60 runs). The distributed runs' ``pid
     python tools/episode_outputs.py record DIR
     python tools/episode_outputs.py compare DIR      # exit 0 when all are identical
 
+A run that differs is kept beside its record (``NAME.differs``), and the keys that differ are
+printed.
+
 It runs whichever ``cobench`` the interpreter imports: to record an older commit, check it out
 beside this one and run with ``PYTHONPATH=OLD/src``.
 """
@@ -16,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import re
 import subprocess
 import sys
@@ -41,6 +45,16 @@ def output(scenario: str, policy: str, seed: int, mode: str) -> bytes:
     return _PIDS.sub(rb'"\1": "masked"', printed)
 
 
+def _differing_keys(path: Path, printed: bytes) -> str:
+    """Which top-level keys of the JSON differ from the record (or why they cannot be read)."""
+    try:
+        recorded, now = json.loads(path.read_bytes()), json.loads(printed)
+    except (OSError, ValueError) as error:
+        return f"not comparable: {error}"
+    keys = sorted(k for k in recorded.keys() | now.keys() if recorded.get(k) != now.get(k))
+    return "keys " + ", ".join(keys)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("action", choices=["record", "compare"])
@@ -55,7 +69,9 @@ def main(argv: list[str] | None = None) -> int:
             path.write_bytes(printed)
         elif not path.is_file() or path.read_bytes() != printed:
             differ += 1
-            print(f"differs: {path.name}", flush=True)
+            kept = path.with_suffix(".differs")
+            kept.write_bytes(printed)
+            print(f"differs: {path.name} ({_differing_keys(path, printed)}; kept in {kept})")
     total = len(runs())
     print(f"{total} runs {'recorded' if args.action == 'record' else 'compared'}; {differ} differ")
     return 1 if differ else 0
