@@ -43,7 +43,7 @@ def test_no_tracked_file_names_a_path_outside_the_repository() -> None:
 
 def test_the_check_sees_each_way_of_naming_the_folder_beside() -> None:
     for line in [
-        "see ../" + OUTSIDE + "/DESIGN.md",
+        "see ../" + OUTSIDE + "/notes.md",
         "cobench skill import " + OUTSIDE + "/data/x.skill",
         'SHL = REPO.parent / "' + OUTSIDE + '" / "data"',
         'X = Path(__file__).parents[2].parent / "' + OUTSIDE + '"',

@@ -1,4 +1,4 @@
-"""The planner is core (DESIGN.md §1): it loads no simulator, no network, no runtime."""
+"""The planner is core (docs/design.md §1): it loads no simulator, no network, no runtime."""
 
 import subprocess
 import sys

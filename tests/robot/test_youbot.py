@@ -1,4 +1,4 @@
-"""The youBot numbers are DESIGN.md §6's, and the candle points straight up."""
+"""The youBot numbers are those of docs/design.md §6, and the candle points straight up."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from cobench.robot import YOUBOT_ARM, ArmSpec, JointSpec, link_poses, tcp_position
 
-# DESIGN.md §6, verbatim: xyz (m), rpy (deg), axis, limits (rad), effort (N·m).
+# docs/design.md §6, verbatim: xyz (m), rpy (deg), axis, limits (rad), effort (N·m).
 DESIGN = [
     ((0.024, 0, 0.096), (0, 0, 170), (0, 0, -1), (0, 5.899), 9.5),
     ((0.033, 0, 0.019), (0, -65, 0), (0, 1, 0), (0, 2.705), 9.5),

@@ -1,6 +1,6 @@
 """Shared strategies and an independent numpy reference for the social force tests.
 
-The reference follows DESIGN.md §2 literally (np.cov, np.linalg.eigh, the quadratic form of the
+The reference follows docs/design.md §2 literally (np.cov, np.linalg.eigh, the quadratic form of the
 ellipse), so it shares no code with ``cobench.socialforce`` beyond the parameters.
 """
 
@@ -78,7 +78,8 @@ def rotation_2d(theta: float) -> np.ndarray:
 
 
 def reference_fit(positions, params: SocialForceParams = DEFAULT):
-    """(center, axes descending, Q) with ``r(x)² = (x - center)ᵀ Q (x - center)``, DESIGN.md §2."""
+    """(center, axes descending, Q) with ``r(x)² = (x - center)ᵀ Q (x - center)``, as in
+    docs/design.md §2."""
     p = np.asarray(positions, dtype=np.float64)
     n, d = p.shape
     mean = p.mean(axis=0)

@@ -1,4 +1,4 @@
-"""Hypothesis properties of the social force: the maths of DESIGN.md §2 and its invariances."""
+"""Hypothesis properties of the social force: the maths of docs/design.md §2 and its invariances."""
 
 import math
 import threading

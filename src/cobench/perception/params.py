@@ -1,6 +1,6 @@
 """Parameters of the hand tracker: the workspace box, the glove's colour, clustering, filtering.
 
-Frozen dataclasses, checked when made. The defaults fit the simulated workbench (DESIGN.md §6):
+Frozen dataclasses, checked when made. The defaults fit the simulated workbench (docs/design.md §6):
 the crop is the table's footprint, and the colour range is that of the yellow glove as the
 simulator renders it under its ceiling light (measured: hue 53°, saturation 0.89, value 0.5
 to 0.8 on the lit top, down to hue 40° and saturation 0.45 on anti-aliased rims). A real

@@ -1,4 +1,4 @@
-"""Role planning by social force (paper §III-D and §IV, DESIGN.md §5).
+"""Role planning by social force (paper §III-D and §IV, docs/design.md §5).
 
 Pure core: an :class:`Observation` (time, snapshot, the other agents' force, keyframe
 positions, what this agent holds) goes in, a :class:`Decision` (action, role, skill, the

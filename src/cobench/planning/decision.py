@@ -1,4 +1,4 @@
-"""A decision with everything that went into it (DESIGN.md §5: "returned with its inputs")."""
+"""A decision with everything that went into it (docs/design.md §5: "returned with its inputs")."""
 
 from __future__ import annotations
 

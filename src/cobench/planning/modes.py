@@ -6,7 +6,7 @@ from enum import StrEnum
 
 
 class Mode(StrEnum):
-    """How the planner treats the other agents' social force (DESIGN.md §5)."""
+    """How the planner treats the other agents' social force (docs/design.md §5)."""
 
     STUDENT = "student"
     """Force attracts: do the role the instructor points at, and only when pointed at strongly
@@ -50,7 +50,7 @@ class Action(StrEnum):
     """Continue a halted role: its desirability is back at or above ``halt_threshold``."""
 
     TEACH = "teach"
-    """Demonstrate ``skill`` in stages (DESIGN.md §4, instructor staging)."""
+    """Demonstrate ``skill`` in stages (docs/design.md §4, instructor staging)."""
 
     COMPLETE = "complete"
     """The student took up the lesson ``skill``: mark it done; the next lesson follows."""

@@ -1,4 +1,4 @@
-"""What one agent's planner sees in one control cycle (DESIGN.md §1, data flow).
+"""What one agent's planner sees in one control cycle (docs/design.md §1, data flow).
 
 An :class:`Observation` is checked when it is built, so :meth:`RolePlanner.decide` never
 meets a malformed one: the snapshot is read into a :class:`TaskView`, keyframe positions

@@ -1,4 +1,4 @@
-"""Planner parameters (DESIGN.md §5): thresholds per mode, how keyframe forces aggregate."""
+"""Planner parameters (docs/design.md §5): thresholds per mode, how keyframe forces aggregate."""
 
 from __future__ import annotations
 
@@ -37,7 +37,7 @@ def _check_range(name: str, value: object, low: float, high: float, *, open_low:
 class PlannerParams:
     """Thresholds and scoring options of :class:`cobench.planning.RolePlanner`.
 
-    Forces are in [0, 1] (DESIGN.md §2), so every threshold lives on that scale. Defaults are
+    Forces are in [0, 1] (docs/design.md §2), so every threshold lives on that scale. Defaults are
     ours (the paper gives no numbers): a cue counts when a keyframe lies well inside the hand's
     ellipse, not at its rim.
 

@@ -1,4 +1,4 @@
-"""The role planner: one pure decision per observation (DESIGN.md §5)."""
+"""The role planner: one pure decision per observation (docs/design.md §5)."""
 
 from __future__ import annotations
 

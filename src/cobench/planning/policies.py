@@ -1,4 +1,4 @@
-"""The three behaviours as pure functions ``(observation, params) -> Decision`` (DESIGN.md §5).
+"""The three behaviours as pure functions ``(observation, params) -> Decision`` (docs/design.md §5).
 
 Shared reading of the paper (§III-D, §IV-1..3):
 

@@ -1,6 +1,6 @@
 """Scoring candidates: the other agents' force sampled at the keyframes of their next skills.
 
-Every score comes with its parts (Gymnasium's named reward terms; DESIGN.md §9): the force at
+Every score comes with its parts (Gymnasium's named reward terms; docs/design.md §9): the force at
 each keyframe of each scored skill, so a UI, a log or a test can see where a number came from.
 """
 

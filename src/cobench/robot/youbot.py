@@ -1,6 +1,6 @@
 """The KUKA youBot arm as numbers: joints, limits, masses, gripper and tool centre point.
 
-Joint origins, axes, limits, efforts and link masses are those of DESIGN.md §6, taken from
+Joint origins, axes, limits, efforts and link masses are those of docs/design.md §6, taken from
 the public URDF (a2s-institute/youbot_description, ``urdf/youbot_arm/arm.urdf.xacro``).
 Joint angles are in the youBot driver's convention: zero at the mechanical stop, so every
 range starts or ends at 0. Origins follow URDF: ``origin_xyz`` (m) and ``origin_rpy``
@@ -149,4 +149,4 @@ YOUBOT_ARM = ArmSpec(
     ),
     link_masses=(0.961, 1.390, 1.318, 0.821, 0.769, 0.687),
 )  # fmt: skip
-"""The youBot arm of DESIGN.md §6."""
+"""The youBot arm of docs/design.md §6."""

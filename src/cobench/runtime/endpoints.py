@@ -1,6 +1,6 @@
 """Zenoh endpoints (``tcp/127.0.0.1:7447``) and the rule that guards them.
 
-Everything binds to loopback by default (DESIGN.md §7). Listening anywhere else exposes the
+Everything binds to loopback by default (docs/design.md §7). Listening anywhere else exposes the
 bus to the network, so it needs a shared token, which Zenoh then checks on every connection.
 """
 

@@ -1,4 +1,4 @@
-"""The workbench's geometry (DESIGN.md §6): table, arm bases, blocks, camera. Pure numbers.
+"""The workbench's geometry (docs/design.md §6): table, arm bases, blocks, camera. Pure numbers.
 
 World frame: origin at the centre of the table top, x along the long side, y across (towards
 the robot), z up. The human stands at the near side (y < 0), the two youBot arms stand on the

@@ -1,4 +1,4 @@
-"""Keyframe skills (paper §III-C, DESIGN.md §4): state graphs taught kinesthetically."""
+"""Keyframe skills (paper §III-C, docs/design.md §4): state graphs taught kinesthetically."""
 
 from cobench.skills.library import SkillLibrary, load_skill, shipped_library
 from cobench.skills.model import (

@@ -1,5 +1,5 @@
-"""Skill execution (paper §III-C, DESIGN.md §4): play keyframes on an arm, one control tick at a
-time, with linear interpolation in joint space between them.
+"""Skill execution (paper §III-C, docs/design.md §4): play keyframes on an arm, one control tick
+at a time, with linear interpolation in joint space between them.
 
 ``SkillExecutor`` is non-blocking and has no clock: ``start(skill, now)`` commands the first
 keyframe and every ``update(now)`` (each control tick) checks whether the arm has arrived

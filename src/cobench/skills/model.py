@@ -1,4 +1,4 @@
-"""Keyframe skills as state graphs (paper §III-C, DESIGN.md §4). Pure: no simulator, no disk.
+"""Keyframe skills as state graphs (paper §III-C, docs/design.md §4). Pure: no simulator, no disk.
 
 A skill's states are keyframes: values over a feature list chosen before training (joint
 angles, finger openings, or the tool centre point relative to an object), plus the end

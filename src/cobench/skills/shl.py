@@ -1,5 +1,5 @@
 """The authors' lab skill format: ``.skill`` JSON files of the Social Hierarchical Learning
-system (hayesbh/SHLLeapMotion, DESIGN.md §4).
+system (hayesbh/SHLLeapMotion, docs/design.md §4).
 
 A lab file names its features in ``SensorList`` (``GLaDOS_joint_1`` … ``GLaDOS_joint_5``,
 ``GLaDOS_gripper_finger_joint_l``/``_r``: youBot joints in the zero-at-mechanical-stop
@@ -225,7 +225,7 @@ def feature_to_sensor(feature: str, prefix_map: Mapping[str, str] | None = None)
 
 
 def workbench_bases() -> dict[str, npt.NDArray[np.float64]]:
-    """World poses (4x4) of our arms' ``link_0`` on the workbench (DESIGN.md §6)."""
+    """World poses (4x4) of our arms' ``link_0`` on the workbench (docs/design.md §6)."""
     from cobench.scene import layout  # pure numbers; no simulator is loaded
 
     return {arm: np.asarray(layout.arm_base_pose(arm)) for arm in layout.ARM_NAMES}

@@ -1,4 +1,4 @@
-"""Kinesthetic training (paper §III-C, DESIGN.md §4): pose the arm, set keyframes, save a skill.
+"""Kinesthetic training (paper §III-C, docs/design.md §4): pose the arm, set keyframes, save.
 
 ``KinestheticTrainer`` reads keyframes from any ``ArmController`` (a real arm moved by hand
 with its motors off, the simulated one jogged in the UI, or a fake in tests)::

@@ -1,4 +1,4 @@
-"""Social force (paper §IV, DESIGN.md §2): an ellipse projected from a hand's recent motion.
+"""Social force (paper §IV, docs/design.md §2): an ellipse projected from a hand's recent motion.
 
 Pure numpy plus a compiled numba kernel; no simulator, no network, no clock of its own.
 

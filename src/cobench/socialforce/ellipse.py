@@ -1,6 +1,6 @@
 """The social force ellipse and the pure function that fits it to a window of hand samples.
 
-Paper §IV, DESIGN.md §2: the ellipse's axes are the principal components of the recent
+Paper §IV, docs/design.md §2: the ellipse's axes are the principal components of the recent
 positions, its centre is the mean translated by the motion's inertia, and its force at a point
 falls off from 1 at the centre to 0 on the boundary.
 """
@@ -283,7 +283,7 @@ def fit_ellipse(
 ) -> Ellipse | None:
     """Fit the social force ellipse to windowed samples (oldest first); None below ``min_samples``.
 
-    Pure: the estimator selects the window, this does the geometry of DESIGN.md §2 steps 2-7.
+    Pure: the estimator selects the window, this does the geometry of docs/design.md §2 steps 2-7.
     """
     p = np.asarray(positions, dtype=np.float64)
     t = np.asarray(times, dtype=np.float64)

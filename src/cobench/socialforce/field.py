@@ -1,4 +1,4 @@
-"""Social force of many agents, keyed by agent id (DESIGN.md §2, "Several agents")."""
+"""Social force of many agents, keyed by agent id (docs/design.md §2, "Several agents")."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Parameters of the social force estimator (DESIGN.md §2), with the paper's defaults."""
+"""Parameters of the social force estimator (docs/design.md §2), with the paper's defaults."""
 
 from __future__ import annotations
 

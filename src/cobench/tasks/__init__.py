@@ -1,4 +1,4 @@
-"""Hierarchical task trees (DESIGN.md §3): roles that agents claim, skills they run.
+"""Hierarchical task trees (docs/design.md §3): roles that agents claim, skills they run.
 
 Pure core: definitions are parsed and validated into immutable specs, and a
 :class:`TaskTree` applies claim / release / start / complete / fail requests, refusing any

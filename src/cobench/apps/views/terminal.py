@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike
 from cobench.socialforce import Ellipse
 
 TABLE_SIZE = (1.83, 0.762)
-"""Table top (x, y) in metres; the world origin is its centre (DESIGN.md §6)."""
+"""Table top (x, y) in metres; the world origin is its centre (docs/design.md §6)."""
 
 _SHADES = " .:-=+*#%@"
 

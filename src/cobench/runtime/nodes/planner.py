@@ -1,4 +1,4 @@
-"""The planner node: hand samples in, one role decision out per sample (DESIGN.md §5).
+"""The planner node: hand samples in, one role decision out per sample (docs/design.md §5).
 
 It keeps the human's social force from ``/hand/position`` (a ``SocialForceField``), follows the
 task tree (``/task_tree/get`` once at start, then every ``/task_tree/state``), scores the skill

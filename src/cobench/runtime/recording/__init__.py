@@ -1,4 +1,4 @@
-"""Recording bus topics to MCAP, and replaying a recording's decisions (DESIGN.md §7).
+"""Recording bus topics to MCAP, and replaying a recording's decisions (docs/design.md §7).
 
 - :class:`McapRecorder` writes every message of some topics to an MCAP file: the hand as ROS 2
   ``geometry_msgs/msg/PointStamped`` (CDR), the Kinect cloud as ``sensor_msgs/msg/PointCloud2``,
