@@ -95,6 +95,14 @@ def test_stamps_round_to_the_nanosecond_and_carry() -> None:
         b'"confidence": 1, "stale": false}',
         b'{"header": {"stamp": {"sec": 1, "nanosec": 0}}, "point": {"x": "a", "y": 0, "z": 0}, '
         b'"confidence": 1, "stale": false}',
+        # no stamp: bad input on the bus, not time 0
+        b'{"header": {"frame_id": "world"}, "point": {"x": 0, "y": 0, "z": 0}, '
+        b'"confidence": 1, "stale": false}',
+        b'{"header": {"stamp": {"sec": 1}}, "point": {"x": 0, "y": 0, "z": 0}, '
+        b'"confidence": 1, "stale": false}',
+        # a field ROS's Header does not have
+        b'{"header": {"stamp": {"sec": 1, "nanosec": 0}, "seq": 3}, "point": '
+        b'{"x": 0, "y": 0, "z": 0}, "confidence": 1, "stale": false}',
     ],
 )
 def test_malformed_hand_messages_are_refused(payload: bytes) -> None:

@@ -364,6 +364,19 @@ def test_a_client_publish_to_the_hand_command_reaches_the_bus(
     assert command == POINT_STAMPED
 
 
+def test_a_client_that_leaves_out_the_stamp_gets_rosbridges_defaults(
+    bus: InProcessBus, ros: roslibpy.Ros
+) -> None:
+    commands = bus_inbox(bus, HAND_COMMAND)
+    topic = roslibpy.Topic(ros, HAND_COMMAND, "geometry_msgs/msg/PointStamped")
+    topic.publish(roslibpy.Message({"header": {}, "point": POINT_STAMPED["point"]}))
+    (command,) = commands.wait(lambda m: len(m) >= 1, "the hand command on the bus")
+    assert command == {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "world"},
+        "point": POINT_STAMPED["point"],
+    }
+
+
 def test_a_bad_publish_gets_an_error_and_nothing_reaches_the_bus(
     bus: InProcessBus, manager: TaskTreeManager, raw: Raw
 ) -> None:

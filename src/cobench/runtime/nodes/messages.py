@@ -2,10 +2,11 @@
 and the ROS 2 standard types they are made of.
 
 The ROS types (``Time``, ``Header``, ``Point``, ``PointStamped``) are defined here once for
-the bus, the rosbridge gateway and the recorder, as ROS defines them: every field has its ROS
-default, ``sec`` is an int32, and a field ROS does not define is refused
-(``forbid_unknown_fields``), so a rosbridge client's message is exactly the ROS type. A
-message of ours that holds one may add fields of its own beside it.
+the bus, the rosbridge gateway and the recorder, as ROS defines them: ``sec`` is an int32, and
+a field ROS does not define is refused (``forbid_unknown_fields``). On the bus a stamp is
+required (a message without one is bad input, not time 0); the rosbridge gateway fills ROS's
+defaults into what a client leaves out before it decodes (``ros_defaults``), as rosbridge
+does. A message of ours that holds one may add fields of its own beside it.
 
 ``HandPosition`` is shaped like ``geometry_msgs/msg/PointStamped`` (``header`` with a
 ``builtin_interfaces/Time`` stamp and a ``frame_id``, and ``point``), with two more fields:
@@ -36,8 +37,8 @@ NANOSECONDS = 1_000_000_000
 class Time(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """``builtin_interfaces/msg/Time``: whole seconds (int32) and nanoseconds [0, 1e9)."""
 
-    sec: Annotated[int, msgspec.Meta(ge=-(2**31), lt=2**31)] = 0
-    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=NANOSECONDS)] = 0
+    sec: Annotated[int, msgspec.Meta(ge=-(2**31), lt=2**31)]
+    nanosec: Annotated[int, msgspec.Meta(ge=0, lt=NANOSECONDS)]
 
     @classmethod
     def from_seconds(cls, t: float) -> Time:
@@ -58,7 +59,7 @@ class Time(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 class Header(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
     """``std_msgs/msg/Header``."""
 
-    stamp: Time = Time()
+    stamp: Time
     frame_id: str = "world"
 
 
@@ -75,6 +76,18 @@ class PointStamped(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
 
     header: Header
     point: Point
+
+
+def ros_defaults(header: object) -> object:
+    """A ``std_msgs/Header`` as a rosbridge client sent it, with ROS's defaults in what it
+    left out (stamp 0, ``frame_id`` "world"); anything but a mapping is returned unchanged,
+    for the decoder to refuse."""
+    if not isinstance(header, dict):
+        return header
+    filled = {"frame_id": "world", **header}
+    stamp = filled.get("stamp", {})
+    filled["stamp"] = {"sec": 0, "nanosec": 0, **stamp} if isinstance(stamp, dict) else stamp
+    return filled
 
 
 class PointStampedPayload(msgspec.Struct, frozen=True):

@@ -22,7 +22,7 @@ import msgspec
 
 from cobench.runtime.codec import MessageError
 from cobench.runtime.names import check_name
-from cobench.runtime.nodes.messages import Point, PointStamped, PointStampedPayload
+from cobench.runtime.nodes.messages import Point, PointStamped, PointStampedPayload, ros_defaults
 
 STRING = "std_msgs/String"
 """A text message: ``{"data": str}``."""
@@ -89,6 +89,8 @@ _POINT_STAMPED_SHAPE = (
 
 
 def _point_stamped_from_ros(msg: object) -> bytes:
+    if isinstance(msg, dict) and "header" in msg:
+        msg = {**msg, "header": ros_defaults(msg["header"])}
     try:
         message = msgspec.convert(msg, PointStamped, strict=True)
     except msgspec.ValidationError as error:
