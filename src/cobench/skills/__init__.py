@@ -16,6 +16,7 @@ from cobench.skills.model import (
     with_states,
 )
 from cobench.skills.shl import export_shl, import_shl
+from cobench.skills.visits import count_execution
 
 __all__ = [
     "Skill",
@@ -23,6 +24,7 @@ __all__ = [
     "SkillLibrary",
     "SkillState",
     "Transition",
+    "count_execution",
     "export_shl",
     "finger_feature",
     "import_shl",

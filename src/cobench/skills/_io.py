@@ -1,14 +1,16 @@
 """Reading and writing skill files: strict JSON parsing, field-by-field checks that name the
-file and the field, and atomic writes. Shared by the lab format and the library format."""
+file and the field, atomic writes and a lock for read-modify-write updates. Shared by the lab
+format and the library format."""
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
 import tempfile
-from collections.abc import Callable, Iterable
-from contextlib import suppress
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -80,6 +82,23 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
         raise
     sync_folder(target.parent)
     return target
+
+
+@contextmanager
+def hold_lock(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``path`` (created empty if missing) while inside.
+
+    An advisory ``flock``: every process or library object that updates through the same
+    lock file waits for the one holding it, so a read-modify-write inside cannot be lost to
+    another one. The lock is released when the block ends, however it ends; the lock file
+    stays (removing it could let two holders lock different files of one name).
+    """
+    fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing the descriptor releases the lock
 
 
 def sync_folder(folder: Path) -> None:
@@ -154,6 +173,14 @@ class Reader:
         if minimum is not None and number < minimum:
             self.fail(where, f"expected a number >= {minimum:g}, got {value!r}")
         return number
+
+    def whole(self, value: Any, where: str) -> int:
+        """``value`` if it is a whole JSON number >= 0 (a count; not a boolean, not ``1.0``)."""
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.fail(where, f"expected a whole number >= 0, got {type_name(value)} {value!r}")
+        if value < 0:
+            self.fail(where, f"expected a whole number >= 0, got {value!r}")
+        return value
 
     def field(self, obj: dict[str, Any], key: str, where: str) -> Any:
         """``obj[key]``; an error naming ``where.key`` if it is missing."""

@@ -6,6 +6,11 @@ of such files, written atomically so a crash leaves the old skill or the new one
 of one. The user's library lives in the per-user data folder (``$XDG_DATA_HOME/cobench/skills``);
 the skills shipped with the package (``cobench/data/skills/``) are a read-only library.
 :func:`load_skill` looks in the user's library first, then in the shipped one.
+
+Confirmed executions are counted into a library's skills with :meth:`SkillLibrary.reinforce`:
+a read-modify-write under a lock file beside the skill (``.<name>.json.lock``), so that
+libraries in several objects or processes on one folder lose no update, and each one raises
+the stored skill's ``revision`` by one.
 """
 
 from __future__ import annotations
@@ -15,12 +20,21 @@ import os
 import re
 from collections.abc import Iterable, Mapping
 from contextlib import suppress
+from dataclasses import replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from cobench.skills._io import Reader, join, read_json, type_name, write_text_atomic
+from cobench.skills._io import (
+    Reader,
+    hold_lock,
+    join,
+    read_json,
+    type_name,
+    write_text_atomic,
+)
 from cobench.skills.model import Skill, SkillError, SkillState, Transition
+from cobench.skills.visits import check_route, check_times, count_execution
 
 __all__ = [
     "FORMAT",
@@ -29,6 +43,7 @@ __all__ = [
     "VERSION",
     "SkillLibrary",
     "SkillNotFoundError",
+    "UnknownSkillError",
     "check_skill_name",
     "default_library",
     "dumps_skill",
@@ -53,6 +68,7 @@ first), at most 128 characters."""
 _KEYS = (
     "format",
     "version",
+    "revision",
     "name",
     "features",
     "reference",
@@ -65,8 +81,8 @@ _KEYS = (
     "extras",
 )
 _REQUIRED = ("format", "version", "name", "features", "states")
-_STATE_KEYS = ("id", "values", "end_effector", "extras")
-_TRANSITION_KEYS = ("source", "target", "count", "action")
+_STATE_KEYS = ("id", "values", "end_effector", "extras", "visits")
+_TRANSITION_KEYS = ("source", "target", "count", "action", "visits")
 
 
 class SkillNotFoundError(KeyError):
@@ -74,6 +90,11 @@ class SkillNotFoundError(KeyError):
 
     def __str__(self) -> str:
         return str(self.args[0]) if self.args else ""
+
+
+class UnknownSkillError(SkillNotFoundError, SkillError):
+    """An update named a skill the library does not have: bad input, so a ``ValueError``
+    (``SkillError``) as well as the ``KeyError`` a lookup raises."""
 
 
 def check_skill_name(name: Any) -> str:
@@ -98,25 +119,45 @@ def _json_value(value: Any) -> Any:
     return value
 
 
+def _with_visits(document: dict[str, Any], visits: int) -> dict[str, Any]:
+    """``document`` with ``"visits"`` added where there were any (0 is left out, so a skill
+    never executed has the document it always had)."""
+    return {**document, "visits": visits} if visits else document
+
+
 def skill_to_dict(skill: Skill) -> dict[str, Any]:
-    """The version-1 document of ``skill`` (plain JSON types; pure)."""
+    """The version-1 document of ``skill`` (plain JSON types; pure).
+
+    ``revision`` and the ``visits`` of states and transitions are written only where they
+    are not 0.
+    """
+    revision = {"revision": skill.revision} if skill.revision else {}
     return {
         "format": FORMAT,
         "version": VERSION,
+        **revision,
         "name": skill.name,
         "features": list(skill.features),
         "reference": skill.reference,
         "states": [
-            {
-                "id": state.id,
-                "values": dict(state.values),
-                "end_effector": None if state.end_effector is None else list(state.end_effector),
-                "extras": _json_value(state.extras),
-            }
+            _with_visits(
+                {
+                    "id": state.id,
+                    "values": dict(state.values),
+                    "end_effector": (
+                        None if state.end_effector is None else list(state.end_effector)
+                    ),
+                    "extras": _json_value(state.extras),
+                },
+                state.visits,
+            )
             for state in skill.states.values()
         ],
         "transitions": [
-            {"source": e.source, "target": e.target, "count": e.count, "action": e.action}
+            _with_visits(
+                {"source": e.source, "target": e.target, "count": e.count, "action": e.action},
+                e.visits,
+            )
             for e in skill.transitions
         ],
         "initiate_states": list(skill.initiate_states),
@@ -172,7 +213,8 @@ def _parse_state(reader: Reader, raw: Any, where: str) -> SkillState:
         x, y, z = (reader.number(v, f"{at}[{k}]") for k, v in enumerate(items))
         end_effector = (x, y, z)
     extras = reader.object(obj.get("extras", {}), join(where, "extras"))
-    return SkillState(sid, values, end_effector, extras)
+    visits = reader.whole(obj.get("visits", 0), join(where, "visits"))
+    return SkillState(sid, values, end_effector, extras, visits)
 
 
 def _parse_transition(reader: Reader, raw: Any, where: str) -> Transition:
@@ -182,7 +224,8 @@ def _parse_transition(reader: Reader, raw: Any, where: str) -> Transition:
     target = reader.string(reader.field(obj, "target", where), join(where, "target"))
     count = reader.number(obj.get("count", 1.0), join(where, "count"), minimum=0.0)
     action = reader.string(obj.get("action", "SAFESEARCH"), join(where, "action"))
-    return Transition(source, target, count, action)
+    visits = reader.whole(obj.get("visits", 0), join(where, "visits"))
+    return Transition(source, target, count, action, visits)
 
 
 def skill_from_dict(document: Any, source: str = "<skill>") -> Skill:
@@ -236,6 +279,7 @@ def skill_from_dict(document: Any, source: str = "<skill>") -> Skill:
     preconditions = reader.array(doc.get("preconditions", []), "preconditions")
     postconditions = reader.array(doc.get("postconditions", []), "postconditions")
     extras = reader.object(doc.get("extras", {}), "extras")
+    revision = reader.whole(doc.get("revision", 0), "revision")
     try:
         return Skill(
             name=name,
@@ -248,6 +292,7 @@ def skill_from_dict(document: Any, source: str = "<skill>") -> Skill:
             postconditions=tuple(postconditions),
             reference=reference,
             extras=extras,
+            revision=revision,
         )
     except SkillError as error:
         raise SkillError(f"{source}: {error}") from None
@@ -260,7 +305,8 @@ class SkillLibrary:
     """A folder of skills, one ``<name>.json`` each (created on the first save).
 
     Every write is atomic (see :func:`cobench.skills._io.write_text_atomic`). A ``read_only``
-    library (the shipped skills) refuses ``save``, ``delete`` and ``import_shl``.
+    library (the shipped skills) refuses ``save``, ``delete``, ``import_shl``, ``adopt`` and
+    ``reinforce`` with ``PermissionError``.
     """
 
     def __init__(self, directory: str | os.PathLike[str], *, read_only: bool = False) -> None:
@@ -345,6 +391,83 @@ class SkillLibrary:
             path.unlink()
         except FileNotFoundError:
             raise SkillNotFoundError(f"no skill {name!r} in {self._directory}") from None
+
+    def lock_path(self, name: str) -> Path:
+        """The lock file :meth:`reinforce` and :meth:`adopt` hold while they update ``name``
+        (``.<name>.json.lock`` beside it; it stays after them)."""
+        return self._directory / f".{check_skill_name(name)}{SUFFIX}.lock"
+
+    def _current(self, name: str, source: SkillLibrary | None) -> Skill:
+        """Skill ``name`` of this library, else of ``source``; ``UnknownSkillError`` naming
+        where it looked if neither has it."""
+        for place in (self, source):
+            if place is not None and name in place:
+                return place.load(name)
+        check_skill_name(name)
+        looked = f"{self._directory} (it has {self.names()})"
+        if source is not None:
+            looked += f" or in {source.directory} (it has {source.names()})"
+        raise UnknownSkillError(f"no skill {name!r} in {looked}")
+
+    def adopt(self, name: str, source: SkillLibrary | None = None) -> Skill:
+        """Skill ``name`` of this library, copied in from ``source`` (default: the shipped
+        skills) first if this library has none. A skill already here is kept as it is.
+
+        This is how a shipped skill becomes one that executions can reinforce: the shipped
+        library is package data and read-only.
+
+        Raises:
+            PermissionError: this library is read-only.
+            UnknownSkillError: neither library has the skill (nothing is written).
+        """
+        self._writable(f"copy skill {name!r} into it")
+        origin = shipped_library() if source is None else source
+        self._current(name, origin)
+        self._directory.mkdir(parents=True, exist_ok=True)
+        with hold_lock(self.lock_path(name)):
+            skill = self._current(name, origin)
+            if name not in self:
+                write_text_atomic(self.path(name), dumps_skill(skill))
+        return skill
+
+    def reinforce(
+        self,
+        name: str,
+        states: Iterable[str],
+        times: int = 1,
+        *,
+        source: SkillLibrary | None = None,
+    ) -> Skill:
+        """Count ``times`` confirmed executions of skill ``name`` through ``states`` and store
+        it with its ``revision`` raised by one; the skill as stored.
+
+        The visits of the states and transitions of the route go up by ``times``
+        (:func:`cobench.skills.visits.count_execution`); nothing else changes, the played
+        path included. The skill is read again and written while holding :meth:`lock_path`,
+        so reinforcements through several library objects or processes on this folder all
+        count; the write is atomic, so a failure leaves the old file as it was. With
+        ``source`` (e.g. :func:`shipped_library`), a skill this library does not have yet is
+        copied from there in the same write.
+
+        Raises:
+            PermissionError: this library is read-only (the shipped skills): reinforce a
+                copy in a user library instead (:meth:`adopt`).
+            UnknownSkillError: no such skill here (or in ``source``).
+            ValueError: ``times`` is not a whole number >= 1, or ``states`` is not a route
+                of the skill's graph from an initiate state
+                (:func:`cobench.skills.visits.check_route`). Nothing is written.
+            SkillError: the stored skill is not a valid skill file.
+        """
+        self._writable(f"reinforce skill {name!r}")
+        times = check_times(times)
+        route = check_route(self._current(name, source), states)
+        self._directory.mkdir(parents=True, exist_ok=True)
+        with hold_lock(self.lock_path(name)):
+            current = self._current(name, source)
+            counted = count_execution(current, route, times)
+            updated = replace(counted, revision=current.revision + 1)
+            write_text_atomic(self.path(name), dumps_skill(updated))
+        return updated
 
     def import_shl(
         self,

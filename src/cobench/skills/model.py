@@ -2,8 +2,11 @@
 
 A skill's states are keyframes: values over a feature list chosen before training (joint
 angles, finger openings, or the tool centre point relative to an object), plus the end
-effector's position. Transitions between states carry counts that every demonstration and
-execution along them reinforces. A skill is immutable; training and merging return new ones.
+effector's position. Transitions between states carry counts that demonstrations along them
+reinforce (:func:`reinforce`), and the played path follows the strongest. States and
+transitions also count the confirmed executions that went through them (``visits``,
+:mod:`cobench.skills.visits`): a record that never changes a state's values or the path a
+skill plays. A skill is immutable; training and merging return new ones.
 """
 
 from __future__ import annotations
@@ -19,6 +22,12 @@ from typing import Any
 
 class SkillError(ValueError):
     """A skill is malformed: the message names the skill and the offending part."""
+
+
+def is_visit_count(value: object) -> bool:
+    """Whether ``value`` can be a visit count or a revision: a whole number >= 0 (an ``int``,
+    not a ``bool``)."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def joint_feature(arm: str, k: int) -> str:
@@ -48,6 +57,8 @@ class Transition:
     count: float = 1.0
     action: str = "SAFESEARCH"
     """The lab's exploration function name; ours is linear interpolation (``SAFESEARCH``)."""
+    visits: int = 0
+    """Confirmed executions that took this edge (never read by :meth:`Skill.path`)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -59,10 +70,16 @@ class SkillState:
     end_effector: tuple[float, float, float] | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
     """Fields of other formats kept for a lossless round trip (e.g. the lab's RewardLayers)."""
+    visits: int = 0
+    """Confirmed executions that went through this keyframe."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "values", MappingProxyType(dict(self.values)))
         object.__setattr__(self, "extras", MappingProxyType(dict(self.extras)))
+        if not is_visit_count(self.visits):
+            raise SkillError(
+                f"state {self.id!r}: visits must be a whole number >= 0, got {self.visits!r}"
+            )
         if self.end_effector is not None:
             position = tuple(self.end_effector)
             if len(position) != 3 or not all(
@@ -105,6 +122,8 @@ class Skill:
             before and hold after; free-form JSON values.
         reference: the object object-relative features are measured from, if any.
         extras: fields of other formats kept for a lossless round trip.
+        revision: how many times the stored skill was reinforced by confirmed executions
+            (:meth:`cobench.skills.library.SkillLibrary.reinforce` adds one per write).
     """
 
     name: str
@@ -117,6 +136,7 @@ class Skill:
     postconditions: tuple[Any, ...] = ()
     reference: str | None = None
     extras: Mapping[str, Any] = field(default_factory=dict)
+    revision: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "states", MappingProxyType(dict(self.states)))
@@ -125,6 +145,10 @@ class Skill:
             object.__setattr__(self, name, tuple(getattr(self, name)))
         if not self.name or not isinstance(self.name, str):
             raise SkillError(f"a skill needs a non-empty name, got {self.name!r}")
+        if not is_visit_count(self.revision):
+            raise SkillError(
+                f"skill {self.name!r}: revision must be a whole number >= 0, got {self.revision!r}"
+            )
         if len(set(self.features)) != len(self.features):
             raise SkillError(f"skill {self.name!r}: features repeat: {list(self.features)}")
         for sid, state in self.states.items():
@@ -159,6 +183,11 @@ class Skill:
                 raise SkillError(
                     f"skill {self.name!r}: transition {edge.source!r} -> {edge.target!r}: count "
                     f"must be a finite number >= 0, got {count!r}"
+                )
+            if not is_visit_count(edge.visits):
+                raise SkillError(
+                    f"skill {self.name!r}: transition {edge.source!r} -> {edge.target!r}: "
+                    f"visits must be a whole number >= 0, got {edge.visits!r}"
                 )
 
     def state(self, sid: str) -> SkillState:

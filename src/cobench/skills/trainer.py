@@ -133,7 +133,11 @@ def near(
 
 def record_execution(skill: Skill, visited: Sequence[str], amount: float = 1.0) -> Skill:
     """The skill with each edge between consecutive ``visited`` states reinforced by ``amount``
-    (an execution that followed them); ``SkillError`` naming an unknown state."""
+    (an execution that followed them); ``SkillError`` naming an unknown state.
+
+    These are the counts the played path follows, so this can change the path; to record a
+    confirmed execution without changing it, count its visits
+    (:func:`cobench.skills.visits.count_execution`, ``SkillLibrary.reinforce``)."""
     route = list(visited)
     for sid in route:
         if sid not in skill.states:

@@ -1,4 +1,4 @@
-"""The ``cobench skill import|list|show`` commands.
+"""The ``cobench skill import|list|show|reinforce`` commands.
 
 Exit status: 0 done; 2 bad input (a broken or missing file, an unknown skill, a bad option),
 with the message on stderr; 1 a failure to write the library.
@@ -24,10 +24,11 @@ FAILED = 1
 
 
 def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Register ``skill`` (with ``import``, ``list``, ``show``) on the ``cobench`` parser."""
+    """Register ``skill`` (``import``, ``list``, ``show``, ``reinforce``) on the ``cobench``
+    parser."""
     skill = commands.add_parser(
         "skill",
-        help="import, list and show keyframe skills",
+        help="import, list, show and reinforce keyframe skills",
         description="Keyframe skills in your library (default $XDG_DATA_HOME/cobench/skills, "
         "i.e. ~/.local/share/cobench/skills) and those shipped with cobench.",
     )
@@ -68,7 +69,7 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
     show = actions.add_parser(
         "show",
-        help="show one skill: features, states, most reinforced path, transitions",
+        help="show one skill: features, states, most reinforced path, transitions, visits",
         description="Shows a skill from the library (without --library: yours, else the "
         "shipped one).",
     )
@@ -76,6 +77,25 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     show.add_argument("--library", type=Path, metavar="DIR", help=library_help)
     options.add_json(show, "print JSON")
     show.set_defaults(handler=run_show)
+
+    reinforce = actions.add_parser(
+        "reinforce",
+        help="count confirmed executions of a skill along the path it plays",
+        description="Counts TIMES confirmed executions of the skill along its played path "
+        "into the library: the visits of its states and transitions go up, its revision by "
+        "one, its keyframes and path stay. A shipped skill is copied into the library first "
+        "(the shipped skills are read-only).",
+    )
+    reinforce.add_argument("name", metavar="NAME", help="the skill's name")
+    reinforce.add_argument("--library", type=Path, metavar="DIR", help=library_help)
+    reinforce.add_argument(
+        "--times",
+        type=int,
+        default=1,
+        metavar="N",
+        help="how many confirmed executions to count (default 1)",
+    )
+    reinforce.set_defaults(handler=run_reinforce)
 
 
 def _error(command: str, message: object) -> None:
@@ -205,6 +225,7 @@ def _describe(skill: Skill, file: Path) -> str:
     lines.append(f"goal states: {', '.join(skill.goal_states) or '-'}")
     route = skill.path()
     lines.append(f"path ({len(route)}): {' -> '.join(route) or '-'}")
+    lines.append(f"revision: {skill.revision}")
     for label, conditions in (
         ("preconditions", skill.preconditions),
         ("postconditions", skill.postconditions),
@@ -219,7 +240,8 @@ def _describe(skill: Skill, file: Path) -> str:
             for r, on in (("initiate", skill.is_initiate(sid)), ("goal", skill.is_goal(sid)))
             if on
         ]
-        lines.append(f"  {sid}" + (f"  ({', '.join(roles)})" if roles else ""))
+        role_text = f"  ({', '.join(roles)})" if roles else ""
+        lines.append(f"  {sid}{role_text}  visits {state.visits}")
         for feature, value in state.values.items():
             lines.append(f"    {feature:<{width}}  {number(value)}")
         if state.end_effector is not None:
@@ -229,7 +251,10 @@ def _describe(skill: Skill, file: Path) -> str:
             )
     lines.append(f"transitions ({len(skill.transitions)}):")
     for edge in skill.transitions:
-        lines.append(f"  {edge.source} -> {edge.target}  count {edge.count:g}  {edge.action}")
+        lines.append(
+            f"  {edge.source} -> {edge.target}  count {edge.count:g}  {edge.action}  "
+            f"visits {edge.visits}"
+        )
     return "\n".join(lines)
 
 
@@ -251,4 +276,34 @@ def run_show(args: argparse.Namespace) -> int:
         print(json.dumps(document, indent=2))
     else:
         print(_describe(skill, file))
+    return 0
+
+
+def run_reinforce(args: argparse.Namespace) -> int:
+    """Count ``args.times`` confirmed executions of skill ``args.name`` along its path."""
+    from cobench.skills.library import (
+        SkillLibrary,
+        SkillNotFoundError,
+        default_library,
+        shipped_library,
+    )
+
+    library = default_library() if args.library is None else SkillLibrary(args.library)
+    shipped = shipped_library()
+    copied = args.name not in library
+    try:
+        played = next((lib for lib in (library, shipped) if args.name in lib), None)
+        route = () if played is None else played.load(args.name).path()
+        skill = library.reinforce(args.name, route, args.times, source=shipped)
+    except (SkillNotFoundError, ValueError) as error:
+        _error("reinforce", error)
+        return BAD_INPUT
+    except OSError as error:
+        _error("reinforce", error)
+        return FAILED
+    origin = " (copied from the shipped skills)" if copied else ""
+    print(
+        f"reinforced {skill.name}{origin}: {args.times} confirmed execution(s) along its path "
+        f"of {len(route)} states, revision {skill.revision} -> {library.path(skill.name)}"
+    )
     return 0
