@@ -10,6 +10,12 @@ A frame counts as "glove visible" when at least ``VISIBLE_POINTS`` points of the
 the true glove (within 1 cm of its ellipsoid) and are yellowish by a looser colour test than
 the tracker's own; the detection rate is over those frames. A detection in a frame of the
 "no hand" stretch is a false detection.
+
+With ``--fit PATH`` the frames of several seeds are also fitted into the model of the tracker
+that scenario episodes use as their fast hand sensor (``cobench.scenarios.hand_sensing``:
+error per axis, its correlation time, misses and their runs, processing time), written as
+JSON; the shipped fit is made by ``cobench eval tracker --seeds 0 1 2 --fit
+src/cobench/data/hand_model.json`` (docs/hand-sensing.md).
 """
 
 from __future__ import annotations
@@ -20,12 +26,19 @@ import math
 import sys
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from cobench.scenarios.hand_model import (
+    HandMeasurement,
+    HandModelFit,
+    fit_hand_model,
+    save_hand_model,
+)
 from cobench.scene import layout
 
 if TYPE_CHECKING:  # the tracker (numba) and the simulator (MuJoCo) load when a run starts
@@ -193,6 +206,10 @@ class FrameRecord:
     def visible(self) -> bool:
         """Whether the glove was in view (see ``VISIBLE_POINTS``)."""
         return self.truth is not None and self.visible_points >= VISIBLE_POINTS
+
+    def measurement(self, sequence: str) -> HandMeasurement:
+        """This frame as one of ``sequence``'s measurements for the hand model's fit."""
+        return HandMeasurement(sequence, self.t, self.truth, self.detected, self.seconds)
 
     @property
     def planar_error(self) -> float | None:
@@ -407,6 +424,48 @@ def evaluate(
     return Report(seed, figures(records), per), records
 
 
+FIT_SEEDS = (0, 1, 2)
+"""The seeds whose frames the shipped hand model is fitted to."""
+
+
+def fit_model(
+    seeds: Sequence[int] = FIT_SEEDS,
+    scenarios: Sequence[Scenario] = SCENARIOS,
+    params: TrackerParams | None = None,
+) -> tuple[HandModelFit, list[Report]]:
+    """Evaluate ``scenarios`` once per seed and fit the hand model to all their frames (each
+    seed's scenario one sequence, ``"seed N: name"``); the fit and each seed's report."""
+    if not seeds:
+        raise ValueError("fit_model needs at least one seed")
+    measurements: list[HandMeasurement] = []
+    reports = []
+    for seed in seeds:
+        report, records = evaluate(seed, scenarios, params)
+        reports.append(report)
+        measurements.extend(r.measurement(f"seed {seed}: {r.scenario}") for r in records)
+    return fit_hand_model(measurements), reports
+
+
+def format_fit(fit: HandModelFit) -> str:
+    """The fit as a few lines of text."""
+
+    def mm(values: Sequence[float], sign: str = "") -> str:
+        return ", ".join(f"{v * 1e3:{sign}.2f}" for v in values)
+
+    return "\n".join(
+        [
+            f"hand model: {fit.frames} frames with the hand in view ({fit.detected} detected) "
+            f"at {fit.frame_period * 1e3:.0f} ms, {len(fit.sequences)} sequences",
+            f"error mean (x, y, z) {mm(fit.error_mean, '+')} mm, std {mm(fit.error_std)} mm",
+            "error correlation time (x, y, z) "
+            + ", ".join(f"{v * 1e3:.0f}" for v in fit.error_correlation_time)
+            + " ms",
+            f"misses {100 * fit.miss_probability:.2f}% in runs of {fit.miss_burst:.2f} frames; "
+            f"processing {fit.processing * 1e3:.2f} ms, latency {fit.latency * 1e3:.1f} ms",
+        ]
+    )
+
+
 def _cm(value: float) -> str:
     return "-" if math.isnan(value) else f"{value * 100:.2f} cm"
 
@@ -440,7 +499,10 @@ def format_report(report: Report) -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run the evaluation; exit 0 when the targets are met, 1 otherwise."""
+    """Run the evaluation (with ``--fit``, for each of ``--seeds`` and write the hand model);
+    exit 0 when the targets are met, 1 otherwise."""
+    if args.fit is not None:
+        return _fit_main(args)
     report, _ = evaluate(seed=args.seed, scenarios=SCENARIOS)
     if args.json:
         json.dump(report.to_dict(), sys.stdout, indent=2)
@@ -448,6 +510,28 @@ def main(args: argparse.Namespace) -> int:
     else:
         print(format_report(report))
     return 0 if report.overall.meets_targets() else 1
+
+
+def _fit_main(args: argparse.Namespace) -> int:
+    folder = args.fit.resolve().parent
+    if not folder.is_dir():
+        print(f"cobench eval tracker: --fit {args.fit}: no folder {folder}", file=sys.stderr)
+        return 2
+    seeds = tuple(args.seeds)
+    fit, reports = fit_model(seeds, SCENARIOS)
+    command = f"cobench eval tracker --seeds {' '.join(map(str, seeds))} --fit {args.fit}"
+    fit = replace(fit, command=command)
+    save_hand_model(fit, args.fit)
+    if args.json:
+        out = {"reports": [r.to_dict() for r in reports], "fit": fit.to_dict()}
+        json.dump(out, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        for report in reports:
+            print(format_report(report), end="\n\n")
+        print(format_fit(fit))
+        print(f"written to {args.fit}")
+    return 0 if all(r.overall.meets_targets() for r in reports) else 1
 
 
 def add_command(evaluations: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -463,4 +547,20 @@ def add_command(evaluations: argparse._SubParsersAction[argparse.ArgumentParser]
     )
     tracker.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     tracker.add_argument("--json", action="store_true", help="print the figures as JSON")
+    tracker.add_argument(
+        "--fit",
+        type=Path,
+        metavar="PATH",
+        help="also fit the model of the tracker that episodes can sense the hand with "
+        "(error, misses, latency) to the frames of every seed in --seeds, and write it to "
+        "PATH as JSON (--seed is then not used)",
+    )
+    tracker.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=list(FIT_SEEDS),
+        metavar="N",
+        help="the seeds of --fit (default: " + " ".join(map(str, FIT_SEEDS)) + ")",
+    )
     tracker.set_defaults(handler=main)
