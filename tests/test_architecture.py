@@ -38,7 +38,7 @@ def _copy(tmp_path: Path) -> Path:
 def test_the_tree_keeps_its_layers() -> None:
     result = _lint_imports(ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert "Contracts: 2 kept, 0 broken." in result.stdout, result.stdout
+    assert "Contracts: 3 kept, 0 broken." in result.stdout, result.stdout
 
 
 SNEAKY = "\n\ndef _sneaky() -> object:\n    from cobench.apps.cli import main\n\n    return main\n"

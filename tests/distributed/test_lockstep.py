@@ -118,7 +118,7 @@ def test_a_journal_is_not_replayed_against_a_fresh_manager(parts: Any, tmp_path:
     journal = tmp_path / "sim.journal"
     _die_at(start(config, journal), bus, 5.0)
     new_manager()  # a new --db: the tree the journal saw is gone
-    with pytest.raises(RuntimeError, match=r"tree is at version 0, but .* saw it at version 2"):
+    with pytest.raises(RuntimeError, match=r"tree is at version 0, but .* saw it at version [1-9]"):
         SimRun(bus, config, startup=5.0, journal=journal).run()
 
 

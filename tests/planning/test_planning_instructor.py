@@ -36,10 +36,13 @@ def finish(tree: TaskTree, *nodes: str, agent: str = "human") -> TaskTree:
     return tree
 
 
-def instruct(tree: TaskTree, force: dict[tuple[float, ...], float], **kw: Any) -> Decision:
+def instruct(
+    tree: TaskTree, force: dict[tuple[float, ...], float], reading: Any = "max", **kw: Any
+) -> Decision:
     kw.setdefault("preferred_order", ORDER)
     obs = observe(tree, table_force(force), keyframes=KEYFRAMES, **kw)
-    return RolePlanner("instructor", PlannerParams(trigger_threshold=0.5)).decide(obs)
+    params = PlannerParams(trigger_threshold=0.5, trigger_reading=reading)
+    return RolePlanner("instructor", params).decide(obs)
 
 
 def test_teaches_the_first_lesson_until_the_student_takes_it_up() -> None:
@@ -53,12 +56,29 @@ def test_teaches_the_first_lesson_until_the_student_takes_it_up() -> None:
     assert "took it up" in done.reason
 
 
-def test_the_trigger_reads_the_goal_keyframe_only() -> None:
+def test_the_goal_trigger_reads_the_goal_keyframe_only() -> None:
     tree = load_task("construction")
     first = tuple(KEYFRAMES["locate_blue"][0].tolist())
-    decision = instruct(tree, {first: 1.0})
+    decision = instruct(tree, {first: 1.0}, reading="goal")
     assert decision.action is Action.TEACH
     assert decision.scores["join_bases"].keyframe_forces == ((1.0, 0.0),)
+    assert "at the goal of" in decision.reason
+
+
+def test_the_default_trigger_reads_the_strongest_force_over_the_lesson() -> None:
+    tree = load_task("construction")
+    first = tuple(KEYFRAMES["locate_blue"][0].tolist())
+    decision = instruct(tree, {first: 0.8})
+    assert (decision.action, decision.skill) == (Action.COMPLETE, "locate_blue")
+    assert decision.scores["join_bases"].score == 0.8
+    assert "at the workspace of" in decision.reason
+    weak = instruct(tree, {first: 0.3})
+    assert weak.action is Action.TEACH
+
+
+def test_an_unknown_trigger_reading_is_refused() -> None:
+    with pytest.raises(ValueError, match="trigger_reading must be one of"):
+        PlannerParams(trigger_reading="somewhere")  # type: ignore[arg-type]
 
 
 def test_lessons_follow_the_preferred_order_and_skip_done_skills() -> None:

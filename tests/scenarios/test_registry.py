@@ -57,9 +57,9 @@ class RecordingPeer(PeerScenario):
     """A lab's own scenario: fig5's human, its goal reached after half a second; it logs the
     hooks as the Episode calls them."""
 
-    def initialize_episode(self, episode: Episode, human: Any) -> Any:
+    def initialize_episode(self, episode: Episode) -> Any:
         CALLS.append(("initialize_episode", episode.bench.time))
-        return super().initialize_episode(episode, human)
+        return super().initialize_episode(episode)
 
     def before_step(self, episode: Episode, t: float) -> None:
         CALLS.append(("before_step", t))

@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer
@@ -89,7 +90,7 @@ def test_every_topic_is_there_with_its_encoding_and_count(
     sim_time = result["sim_time"]
     assert abs(counts["/workbench/state"] - sim_time * 25) <= 2
     assert counts["/social_force/human"] == counts["/workbench/state"]
-    assert abs(counts["/hand/position"] - sim_time * 25) <= 2  # 30 Hz on 10 ms ticks: 40 ms
+    assert abs(counts["/hand/position"] - sim_time * 15) <= 2  # the hand sensor's 15 Hz
     recorded_events = [
         json.loads(m.data) for _, c, m in messages(path) if c.topic == "/scenario/events"
     ]
@@ -120,12 +121,16 @@ def test_the_hand_decodes_as_point_stamped_matching_the_samples(
         if c.topic == "/workbench/state"
     }
     matched = 0
+    times = np.array(sorted(states))
     for log_time, point in hands:
         stamp = point.header.stamp
         assert log_time == stamp.sec * 1_000_000_000 + stamp.nanosec
         assert point.header.frame_id == "world"
-        if log_time in states:  # the state published in the same tick sees the same hand
-            assert [point.point.x, point.point.y, point.point.z] == states[log_time]
+        nearest = int(times[np.argmin(np.abs(times - log_time))])
+        if abs(nearest - log_time) <= 20_000_000:  # a state within 20 ms of the capture
+            true = np.array(states[nearest])
+            seen = np.array([point.point.x, point.point.y, point.point.z])
+            assert np.linalg.norm(seen - true) < 0.03, "the sensed hand is near the true one"
             matched += 1
     assert matched > len(hands) // 2
 

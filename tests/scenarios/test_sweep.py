@@ -147,7 +147,8 @@ def test_the_tables_have_one_row_per_episode_and_policy_with_every_column(
 def test_the_summary_has_the_documented_shape(tmp_path: Path) -> None:
     report = run(tmp_path / "out", episodes=3)
     summary = report.to_dict()
-    assert set(summary) == {"mode", "episodes", "seed", "metrics", "baselines", "out"}
+    assert set(summary) == {"mode", "episodes", "seed", "hand", "metrics", "baselines", "out"}
+    assert summary["hand"] == "model"
     assert (summary["mode"], summary["episodes"], summary["seed"]) == ("peer", 3, 0)
     assert summary["out"] == str(tmp_path / "out")
     assert set(summary["baselines"]) == {"random", "lead2"}
@@ -359,7 +360,7 @@ def test_a_malformed_command_line_exits_2(
 def test_the_real_runner_plays_peer_episodes_in_worker_processes(tmp_path: Path) -> None:
     report = sweep.run_experiment("peer", 2, 0, tmp_path, jobs=2, progress=False)
     summary = report.to_dict()
-    assert set(summary) == {"mode", "episodes", "seed", "metrics", "baselines", "out"}
+    assert set(summary) == {"mode", "episodes", "seed", "hand", "metrics", "baselines", "out"}
     assert summary["mode"] == "peer"
     for metrics in (summary["metrics"], *summary["baselines"].values()):
         assert set(metrics) >= REQUIRED_METRICS

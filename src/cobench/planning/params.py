@@ -8,6 +8,11 @@ from typing import Literal, get_args
 
 import numpy as np
 
+TriggerReading = Literal["max", "goal"]
+"""Where the instructor reads the student's force on the lesson: the strongest over every
+position given for it (``"max"``, default: the lesson's workspace, so a student at the block
+counts from whichever side they came), or at its goal keyframe alone (``"goal"``)."""
+
 Aggregation = Literal["max", "mean"]
 """How the forces at a candidate's keyframes become its score: the strongest (``"max"``,
 default: one keyframe in the hand's path is enough to matter) or their mean (``"mean"``: how
@@ -52,9 +57,11 @@ class PlannerParams:
             (``-force``) is below this and resume when it is back at or above it; in [-1, 0].
             Default -0.5: halt while the other agents' force on the role's next keyframes
             exceeds 0.5.
-        trigger_threshold: instructor: the student's force at the lesson's goal keyframe that
-            counts as taking the skill up; in (0, 1]. Default 0.5: the hand's ellipse covers
-            the goal at half its radius or closer.
+        trigger_threshold: instructor: the student's force on the lesson (see
+            ``trigger_reading``) that counts as taking the skill up; in (0, 1]. Default 0.5:
+            the hand's ellipse covers the point at half its radius or closer.
+        trigger_reading: instructor: ``"max"`` (default) or ``"goal"`` (see
+            :data:`TriggerReading`).
         aggregation: ``"max"`` (default) or ``"mean"`` over the keyframes of a candidate's
             next skills (see :data:`Aggregation`).
         lookahead: how many next unfinished skills of a role are scored (>= 1). Default 1:
@@ -65,6 +72,7 @@ class PlannerParams:
     abort_threshold: float = 0.3
     halt_threshold: float = -0.5
     trigger_threshold: float = 0.5
+    trigger_reading: TriggerReading = "max"
     aggregation: Aggregation = "max"
     lookahead: int = 1
 
@@ -73,6 +81,11 @@ class PlannerParams:
         _check_range("abort_threshold", self.abort_threshold, 0.0, 1.0, open_low=False)
         _check_range("halt_threshold", self.halt_threshold, -1.0, 0.0, open_low=False)
         _check_range("trigger_threshold", self.trigger_threshold, 0.0, 1.0, open_low=True)
+        if self.trigger_reading not in get_args(TriggerReading):
+            raise ValueError(
+                f"PlannerParams.trigger_reading must be one of {get_args(TriggerReading)}, "
+                f"got {self.trigger_reading!r}"
+            )
         if self.aggregation not in get_args(Aggregation):
             raise ValueError(
                 f"PlannerParams.aggregation must be one of {get_args(Aggregation)}, "

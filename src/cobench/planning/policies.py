@@ -226,10 +226,12 @@ def instructor(observation: Observation, params: PlannerParams) -> Decision:
     """Force as a trigger (paper §IV-3): teach skills in the preferred order.
 
     The lesson is the first skill of ``preferred_order`` that is not done. When the other
-    agents' force at its goal keyframe (its last keyframe position) is at least
-    ``trigger_threshold``, the student took it up: ``COMPLETE`` it (the next decision moves
-    to the next lesson). Otherwise ``TEACH`` it (the executive stages the demonstration). A
-    lesson skill without positions can never trigger. Everything done: ``WAIT``.
+    agents' force on it (the strongest over its positions, or at its goal keyframe, the last
+    position, as ``trigger_reading`` says) is at least ``trigger_threshold``, the student
+    took it up: ``COMPLETE`` it (the executive completes it once the student's result holds,
+    and the next decision moves to the next lesson). Otherwise ``TEACH`` it (the executive
+    stages the demonstration). A lesson skill without positions can never trigger.
+    Everything done: ``WAIT``.
     """
     mode, tree = Mode.INSTRUCTOR, observation.tree
     lesson = next(
@@ -243,7 +245,7 @@ def instructor(observation: Observation, params: PlannerParams) -> Decision:
     if lesson is None:
         reason = "task complete: every skill in the preferred order is done"
         return _decision(observation, mode, params, {}, Action.WAIT, reason)
-    score = score_lesson(observation, lesson)
+    score = score_lesson(observation, lesson, params.trigger_reading)
     scores = {lesson.role: score}
     trigger = params.trigger_threshold
     if not score.keyframe_forces[0]:
@@ -251,7 +253,8 @@ def instructor(observation: Observation, params: PlannerParams) -> Decision:
             f"lesson {lesson.id!r} (skill {lesson.skill!r}) has no keyframe positions, force 0"
         )
     else:
-        reading = f"the student's force at the goal of lesson {lesson.id!r} is {score.score:.3f}"
+        where = "the goal" if params.trigger_reading == "goal" else "the workspace"
+        reading = f"the student's force at {where} of lesson {lesson.id!r} is {score.score:.3f}"
     if score.score >= trigger:
         reason = f"{reading} (>= trigger_threshold {trigger:.3f}); the student took it up"
         return _decision(

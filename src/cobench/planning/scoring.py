@@ -15,7 +15,7 @@ import numpy as np
 
 from cobench.planning.errors import ObservationError
 from cobench.planning.observation import FloatArray, Observation
-from cobench.planning.params import Aggregation
+from cobench.planning.params import Aggregation, TriggerReading
 from cobench.planning.taskview import RoleView, SkillLeaf
 
 
@@ -118,11 +118,14 @@ def score_roles(
     return scores
 
 
-def score_lesson(observation: Observation, leaf: SkillLeaf) -> CandidateScore:
-    """The instructor's reading of lesson ``leaf``: the force at each of its keyframes, and
-    as the score the force at its goal (last) keyframe; 0 for a skill without positions."""
+def score_lesson(
+    observation: Observation, leaf: SkillLeaf, reading: TriggerReading = "max"
+) -> CandidateScore:
+    """The instructor's reading of lesson ``leaf``: the force at each of its positions, and
+    as the score the strongest of them (``"max"``) or the force at its goal, the last
+    position (``"goal"``); 0 for a skill without positions."""
     (part,) = _forces(observation, _layout(observation, [leaf]))
-    score = float(part[-1]) if part.size else 0.0
+    score = 0.0 if not part.size else float(part.max() if reading == "max" else part[-1])
     return CandidateScore(
         role=leaf.role,
         skills=(leaf.id,),

@@ -7,10 +7,12 @@ cooperative executive with the planner in the scenario's mode. It returns a
 prints.
 
 The parts: ``registry`` (every scenario by name), ``hooks`` and ``figures`` (what each
-scenario does), ``episode`` (the one loop that calls the hooks), ``humans`` (the scripted
-people), ``robot`` (the scenario robot's executive), ``config`` (what an episode is asked and
-what it reports), ``distributed`` (the same episode with every part its own process, in
-lockstep), ``realtime`` (the same episode paced to the wall clock, for the demo),
+scenario does), ``episode`` (the one loop that calls the hooks), ``people`` (simulated
+people who see only what a person sees), ``sight`` and ``hand_body`` (their eyes and their
+hand on the simulator), ``robot`` (the scenario robot's executive), ``config`` (what an
+episode is asked and what it reports), ``distributed`` (the same episode with every part
+its own process, in lockstep), ``realtime`` (the same episode paced to the wall clock, for
+the demo),
 ``ordering``, ``hand_paths`` and ``scripted_build`` (scripted inputs for demos and tests).
 """
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cobench.planning import Mode
+from cobench.planning.params import TriggerReading
 from cobench.scenarios.registry import MODE_SCENARIOS, SCENARIOS, scenario
 from cobench.scene.layout import BLOCK_NAMES
 
@@ -27,6 +28,7 @@ __all__ = [
     "MODE_SCENARIOS",
     "SCENARIOS",
     "EpisodeMetrics",
+    "ForceReading",
     "Policy",
     "ScenarioConfig",
     "ScenarioResult",
@@ -64,12 +66,14 @@ class Variation:
         gesture_noise: standard deviation (m) of the human's aim and of the hand's jitter.
         block_shifts: ``(block, dx, dy)`` displacements (m) applied to the blocks before the
             episode starts.
+        hesitation: probability that one of the human's reaches starts after a pause.
     """
 
     speed: float = 1.0
     reaction: float = 0.4
     gesture_noise: float = 0.004
     block_shifts: tuple[tuple[str, float, float], ...] = ()
+    hesitation: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("speed", "reaction"):
@@ -80,6 +84,16 @@ class Variation:
                 f"Variation.gesture_noise must be a finite number of metres >= 0, got {noise!r}"
             )
         object.__setattr__(self, "gesture_noise", float(noise))
+        hesitation = self.hesitation
+        if (
+            isinstance(hesitation, bool)
+            or not isinstance(hesitation, int | float)
+            or not 0 <= hesitation <= 1
+        ):
+            raise ValueError(
+                f"Variation.hesitation must be a probability in [0, 1], got {hesitation!r}"
+            )
+        object.__setattr__(self, "hesitation", float(hesitation))
         shifts = []
         for entry in self.block_shifts:
             if not isinstance(entry, tuple | list) or len(entry) != 3:
@@ -101,7 +115,8 @@ class Variation:
     @classmethod
     def sample(cls, rng: np.random.Generator) -> Variation:
         """A random human and table: speed in [0.8, 1.25], reaction in [0.2, 0.8] s, gesture
-        noise in [2, 8] mm, each block moved by up to ``BLOCK_SHIFT_LIMIT`` per axis."""
+        noise in [2, 8] mm, each block moved by up to ``BLOCK_SHIFT_LIMIT`` per axis, a
+        hesitation probability in [0, 0.3]."""
         speed = float(rng.uniform(0.8, 1.25))
         reaction = float(rng.uniform(0.2, 0.8))
         noise = float(rng.uniform(0.002, 0.008))
@@ -109,7 +124,8 @@ class Variation:
             (name, *(float(v) for v in rng.uniform(-BLOCK_SHIFT_LIMIT, BLOCK_SHIFT_LIMIT, 2)))
             for name in BLOCK_NAMES
         )
-        return cls(speed, reaction, noise, shifts)  # type: ignore[arg-type]
+        hesitation = float(rng.uniform(0.0, 0.3))
+        return cls(speed, reaction, noise, shifts, hesitation)  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able form."""
@@ -118,7 +134,62 @@ class Variation:
             "reaction": self.reaction,
             "gesture_noise": self.gesture_noise,
             "block_shifts": [list(entry) for entry in self.block_shifts],
+            "hesitation": self.hesitation,
         }
+
+
+HAND_EXTENT = 0.10
+"""A hand's reach around the point the tracker reports (m): the glove's 4 cm half-width, the
+fingers beyond it and the tracker's error. The smallest semi-axis a scenario robot gives a
+hand's ellipse, so a still hand touching a block (its centre 8 cm from the block's) still
+exerts its force on the block."""
+
+HAND_SOURCES = ("model", "tracker")
+"""Where an episode's hand samples come from (``cobench.scenarios.hand_sensing``)."""
+
+WORKSPACES = ("keyframes", "path", "path+objects")
+TRIGGER_READINGS = ("max", "goal")
+
+
+@dataclass(frozen=True, slots=True)
+class ForceReading:
+    """How the scenario robot reads the person's social force: the choices the paper leaves
+    open, each one an axis an evaluation can ablate (``docs/people.md`` gives the reasons for
+    the defaults).
+
+    Attributes:
+        ellipse_floor: the ellipse's smallest semi-axis (m); the estimator's own default is
+            0.01, a point; ``HAND_EXTENT`` stands for a hand and the tracker's error.
+        workspace: where the force on a skill is read: ``keyframes`` (the gripper's),
+            ``path`` (and the line between them) or ``path+objects`` (and the objects the
+            skill works on).
+        trigger: instructor: ``max`` over the lesson's workspace, or at its ``goal`` keyframe.
+    """
+
+    ellipse_floor: float = HAND_EXTENT
+    workspace: str = "path+objects"
+    trigger: str = "max"
+
+    @property
+    def trigger_reading(self) -> TriggerReading:
+        """``trigger`` as the planner's parameter."""
+        return "goal" if self.trigger == "goal" else "max"
+
+    def __post_init__(self) -> None:
+        floor = self.ellipse_floor
+        if isinstance(floor, bool) or not isinstance(floor, int | float) or not 0 <= floor < 0.5:
+            raise ValueError(
+                f"ForceReading.ellipse_floor must be a number of metres in [0, 0.5), got {floor!r}"
+            )
+        object.__setattr__(self, "ellipse_floor", float(floor))
+        if self.workspace not in WORKSPACES:
+            raise ValueError(
+                f"ForceReading.workspace must be one of {WORKSPACES}, got {self.workspace!r}"
+            )
+        if self.trigger not in TRIGGER_READINGS:
+            raise ValueError(
+                f"ForceReading.trigger must be one of {TRIGGER_READINGS}, got {self.trigger!r}"
+            )
 
 
 @dataclass(frozen=True, slots=True)
@@ -135,6 +206,10 @@ class ScenarioConfig:
         max_time: simulated seconds after which the episode stops, completed or not.
         hand_dropout: ``(start, duration)`` in sim seconds during which no hand sample
             reaches the robot (a tracker dropout), or ``None``.
+        reading: how the robot reads the person's social force.
+        hand: where the robot's hand samples come from: ``"model"`` (the true hand with the
+            error, latency and misses fitted from the tracker; fast) or ``"tracker"`` (the
+            hand tracker on the virtual Kinect's rendered point clouds at 15 Hz).
     """
 
     scenario: str
@@ -144,9 +219,15 @@ class ScenarioConfig:
     order: tuple[str, ...] | None = None
     max_time: float = 120.0
     hand_dropout: tuple[float, float] | None = None
+    reading: ForceReading = field(default_factory=ForceReading)
+    hand: str = "model"
 
     def __post_init__(self) -> None:
-        scenario(self.scenario)  # ValueError naming the suite if unknown
+        scenario(self.scenario)
+        if self.hand not in HAND_SOURCES:
+            raise ValueError(
+                f"hand must be one of {HAND_SOURCES}, got {self.hand!r}"
+            )  # ValueError naming the suite if unknown
         seed = self.seed
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
@@ -247,6 +328,8 @@ class ScenarioResult:
         metrics: the numbers an experiment compares.
         learned_order: student mode: the skill node ids in the order the robot was led
             through them (the task's learned preferred ordering); empty otherwise.
+        stop_reason: why the episode stopped early (a simulated person's malformed
+            command), or ``None``.
     """
 
     config: ScenarioConfig
@@ -256,6 +339,7 @@ class ScenarioResult:
     events: Sequence[Mapping[str, Any]]
     metrics: EpisodeMetrics
     learned_order: tuple[str, ...] = ()
+    stop_reason: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The object ``cobench run ... --json`` prints."""
@@ -264,6 +348,7 @@ class ScenarioResult:
             "mode": self.config.mode.value,
             "seed": self.config.seed,
             "policy": self.config.policy.value,
+            "hand": self.config.hand,
             "completed": self.completed,
             "sim_time": self.sim_time,
             "min_separation": (None if math.isinf(self.min_separation) else self.min_separation),
@@ -271,4 +356,5 @@ class ScenarioResult:
             "metrics": self.metrics.to_dict(),
             "variation": self.config.variation.to_dict(),
             "learned_order": list(self.learned_order),
+            "stop_reason": self.stop_reason,
         }

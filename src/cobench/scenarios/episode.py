@@ -6,10 +6,10 @@ in-process bus with a client for each agent, the scripted human, the human's soc
 estimated from hand samples at the Kinect's 30 Hz, and the robot's cooperative executive
 deciding at 20 Hz and controlling both arms at 100 Hz.
 
-The hand samples are the simulator's hand position with the tracker's typical error added
-(``HAND_NOISE``); the tracker itself (``cobench.perception``) is measured on rendered point
-clouds by ``cobench eval tracker``, and rendering every frame would make experiments ten
-times slower.
+The robot's hand samples come from a :mod:`~cobench.scenarios.hand_sensing` sensor, as the
+config's ``hand`` says: the hand tracker on the virtual Kinect's rendered point clouds (its
+real misses, errors and latency), or the fast stand-in whose error, latency and misses are
+fitted from the tracker's measurements.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import tempfile
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +30,7 @@ from cobench.runtime.executive import (
     ArmReading,
     ExecutiveView,
     Senses,
+    SkillReinforcer,
     keyframe_positions,
     zero_force,
 )
@@ -44,11 +45,11 @@ from cobench.scenarios.config import (
     ScenarioConfig,
     ScenarioResult,
 )
-from cobench.scenarios.humans import (
-    HUMAN,
-    RemoteHuman,
-    ScriptedHuman,
-)
+from cobench.scenarios.hand_body import HandBody
+from cobench.scenarios.hand_sensing import HandSensor, hand_sensor
+from cobench.scenarios.people import HUMAN, Human, HumanError, MotorTraits, TabletOp, TabletRequest
+from cobench.scenarios.people.actions import checked_request
+from cobench.scenarios.people.remote import RemotePerson
 from cobench.scenarios.registry import scenario
 from cobench.scenarios.robot import (
     ROBOT,
@@ -58,21 +59,17 @@ from cobench.scenarios.robot import (
     robot_executive,
     social_force_params,
 )
+from cobench.scenarios.sight import PersonSight
 from cobench.scene import layout
 from cobench.sim.separation import ProximitySensor
 from cobench.sim.skill_world import BenchWorld
 from cobench.sim.workbench import Workbench
+from cobench.skills.library import SkillLibrary
 from cobench.socialforce import SocialForceField
-from cobench.tasks import load_task_definition
+from cobench.tasks import TaskTreeError, load_task_definition
 
 TICK = 0.01
 """Control period (s)."""
-
-HAND_PERIOD = 1.0 / 30.0
-"""Hand samples arrive at the Kinect's frame rate."""
-
-HAND_NOISE = 0.004
-"""Standard deviation (m) of the hand samples' error (the tracker's median is 0.4 cm)."""
 
 INTRUSION_RADIUS = 0.08
 """The hand within this distance (m, table plane) of a keyframe of the skill the robot is
@@ -80,6 +77,9 @@ executing is inside that skill's region."""
 
 INTRUSION_MEMORY = 1.0
 """Seconds after the robot stops executing a skill during which its region still counts."""
+
+PERCEPTION_PERIOD = 0.05
+"""A simulated person takes in the scene and acts this often (s)."""
 
 RobotFactory = Callable[["Episode"], ExecutiveView]
 """Builds an episode's robot from the episode (its bench, bus and plans): a remote one, in
@@ -95,8 +95,9 @@ class Episode:
         database: the task tree manager's SQLite file (an existing one is replaced).
         bus: the bus the manager serves on and the agents talk over (a fresh in-process
             bus by default; the demo shares its bus with the web gateway).
-        human: ``"scripted"`` (the scenario's reactive human) or ``"remote"`` (the hand
-            goes where :meth:`command_hand` says: a person at the browser).
+        human: ``"scripted"`` (the scenario's simulated person, who sees only what a person
+            at the table sees), ``"remote"`` (the hand goes where :meth:`command_hand` says: a
+            person at the browser), or any :class:`~cobench.scenarios.people.Human`.
         robot: builds the robot agent instead of the in-process executive (a distributed
             run's proxy of ``cobench node executive``); ``None``: the executive runs here.
         request_ids: the ids of the agents' task tree requests when the manager is another
@@ -112,12 +113,15 @@ class Episode:
         database: Path | None,
         *,
         bus: Bus | None = None,
-        human: str = "scripted",
+        human: str | Human = "scripted",
         robot: RobotFactory | None = None,
         request_ids: Callable[[], str] | None = None,
     ) -> None:
-        if human not in ("scripted", "remote"):
-            raise ValueError(f"human must be 'scripted' or 'remote', got {human!r}")
+        if not isinstance(human, Human) and human not in ("scripted", "remote"):
+            raise ValueError(
+                f"human must be 'scripted', 'remote' or a Human (an object with a name and "
+                f"act(view)), got {human!r}"
+            )
         if database is None and bus is None:
             raise ValueError("an episode without its own manager (database=None) needs a bus")
         try:
@@ -131,7 +135,7 @@ class Episode:
         config: ScenarioConfig,
         database: Path | None,
         bus: Bus | None,
-        human: str,
+        human: str | Human,
         robot: RobotFactory | None,
         request_ids: Callable[[], str] | None,
     ) -> None:
@@ -171,19 +175,29 @@ class Episode:
             )
         else:
             self.robot = robot(self)
-        rng = np.random.default_rng([seed, 1])
-        self.sample_rng = np.random.default_rng([seed, 2])
+        self.person_rng = np.random.default_rng([seed, 1])
+        """The simulated person's own generator (their intent, their reactions, their hand)."""
+        self.hand_sensor: HandSensor = hand_sensor(
+            config.hand, bench, np.random.default_rng([seed, 2])
+        )
+        """Where the robot's hand samples come from (the tracker, or its fitted model)."""
 
         def regions(node: str) -> np.ndarray:
             return keyframe_positions(plans[node], world, layout.arm_base_pose)
 
         self.regions = regions
-        human_args = (bench, self.human_tree, regions, config.variation, rng)
-        self.human: ScriptedHuman
-        if human == "remote":
-            self.human = RemoteHuman(*human_args)
+        self.human: Human
+        if isinstance(human, Human):
+            self.human = human
+        elif human == "remote":
+            self.human = RemotePerson()
         else:
-            self.human = self.hooks.initialize_episode(self, human_args)
+            self.human = self.hooks.initialize_episode(self)
+        self.sight = PersonSight(bench)
+        self.body = HandBody(bench, self.human.name, self.person_rng)
+        self._next_look = 0.0
+        self.stop_reason: str | None = None
+        """Why the episode stopped early (a person's malformed command), if it did."""
         self.sensor = ProximitySensor(bench)
         self.events: list[dict[str, Any]] = []
         self.min_separation = math.inf
@@ -194,6 +208,7 @@ class Episode:
         self._inside: set[str] = set()
         self._recent: dict[str, float] = {}
         self._last_sample = -math.inf
+        self._delivered_at = -math.inf
         self._last_hand: np.ndarray | None = None
         self._hand_speed = 0.0
         self.completed_at: float | None = None
@@ -201,6 +216,9 @@ class Episode:
         self.on_sample: Callable[[str, float, np.ndarray], None] | None = None
         """Called with every hand sample the social force field gets (agent, t, position):
         a recorder keeps them, so each decision's force can be rebuilt."""
+        self.on_robot_events: Callable[[list[dict[str, Any]]], object] | None = None
+        """Called with the events of every robot tick (a skill reinforcer counts the
+        confirmed executions among them)."""
         self.on_tick: Callable[[float], None] | None = None
         """Called with the time of every tick, right after the physics step (a distributed
         run publishes it on ``/clock``)."""
@@ -215,7 +233,12 @@ class Episode:
         robot = self.__dict__.get("robot")
         if robot is not None and hasattr(robot, "close"):
             robot.close()
-        for part, action in (("manager", "stop"), ("store", "close"), ("bench", "close")):
+        for part, action in (
+            ("hand_sensor", "close"),
+            ("manager", "stop"),
+            ("store", "close"),
+            ("bench", "close"),
+        ):
             thing = self.__dict__.get(part)
             if thing is not None:
                 getattr(thing, action)()
@@ -226,9 +249,57 @@ class Episode:
         """Where a remote human's hand should be (x, y, or x, y, z; m): applied at the next
         tick. ``ValueError`` if the episode's human is scripted or the point is outside the
         hand's reach."""
-        if not isinstance(self.human, RemoteHuman):
+        if not isinstance(self.human, RemotePerson):
             raise ValueError("this episode's human is scripted; start it with human='remote'")
         self.human.command(position)
+
+    @property
+    def traits(self) -> MotorTraits:
+        """How the episode's person moves and reacts (from the config's variation)."""
+        variation = self.config.variation
+        return MotorTraits(
+            peak_speed=0.5 * variation.speed,
+            reaction=variation.reaction,
+            aim_noise=variation.gesture_noise,
+            hesitation=variation.hesitation,
+        )
+
+    def let_person_act(self, t: float) -> None:
+        """Every ``PERCEPTION_PERIOD``: show the person their view (the world and the
+        tablet only) and carry out what they do; every tick: move their hand on. A malformed
+        command raises ``HumanError`` before anything of it is done."""
+        if t + 1e-9 >= self._next_look:
+            self._next_look = t + PERCEPTION_PERIOD
+            view = self.sight.view(t, self.human_tree.snapshot(), hand_busy=self.body.busy)
+            actions = self.human.act(view)
+            if actions.hand is not None:
+                self.body.command(actions.hand)
+            for request in actions.tablet:
+                self._tap(t, checked_request(self.human.name, request))
+            for report in actions.reports:
+                self._log_report(t, report)
+        self.body.update()
+
+    def _tap(self, t: float, request: TabletRequest) -> None:
+        try:
+            getattr(self.human_tree, request.op.value)(request.node, HUMAN)
+        except TaskTreeError as refused:
+            self._human_event(t, "refused", request.node, op=request.op.value, error=str(refused))
+            return
+        if request.op in (TabletOp.CLAIM, TabletOp.RELEASE):
+            self._human_event(t, request.op.value, request.node)
+
+    def _log_report(self, t: float, report: Mapping[str, Any]) -> None:
+        kind = report.get("type") if isinstance(report, Mapping) else None
+        if not isinstance(kind, str):
+            raise HumanError(
+                f"human {self.human.name!r}: a report is a mapping with a 'type', got {report!r}"
+            )
+        extra = {k: v for k, v in report.items() if k not in ("type", "node", "t", "agent")}
+        self._human_event(t, kind, report.get("node"), **extra)
+
+    def _human_event(self, t: float, kind: str, node: Any, **extra: Any) -> None:
+        self.events.append({"t": round(t, 4), "agent": HUMAN, "type": kind, "node": node, **extra})
 
     # -- the loop ------------------------------------------------------------------------
 
@@ -242,7 +313,11 @@ class Episode:
     @property
     def finished(self) -> bool:
         """Whether the episode ended: completed, or out of time."""
-        return self.completed_at is not None or self.bench.time >= self.config.max_time
+        return (
+            self.completed_at is not None
+            or self.stop_reason is not None
+            or self.bench.time >= self.config.max_time
+        )
 
     def run(
         self,
@@ -277,8 +352,12 @@ class Episode:
         t = stamp_seconds(bench.time)  # as every node on a bus sees it (runtime.clock)
         if self.on_tick is not None:
             self.on_tick(t)
-        self.hooks.before_step(self, t)
-        self._drain_human()
+        try:
+            self.hooks.before_step(self, t)
+        except HumanError as error:
+            self.stop_reason = str(error)
+            self._human_event(t, "stopped", None, reason=self.stop_reason)
+            return False
         self._sample_hand(t)
         readings = self._measure(t)
         if t >= self.spec.robot_start:
@@ -294,7 +373,10 @@ class Episode:
                 hand_speed=self._hand_speed,
                 arms=readings,
             )
-            for event in self.robot.tick(senses):
+            ticked = self.robot.tick(senses)
+            if self.on_robot_events is not None and ticked:
+                self.on_robot_events(ticked)
+            for event in ticked:
                 self.events.append(event)
                 if event["type"] == "protective_stop":
                     self.protective_stops += 1
@@ -314,32 +396,30 @@ class Episode:
                         "node": self.hooks.goal_node(self),
                     }
                 )
-                self._drain_human()
                 return False
         return not self.finished
 
-    def _drain_human(self) -> None:
-        if self.human.events:
-            self.events.extend(self.human.events)
-            self.human.events.clear()
-
     def _sample_hand(self, t: float) -> None:
-        if t - self._last_sample < HAND_PERIOD - 1e-9:
-            return
+        """Take the hand samples the sensor delivers at ``t`` (stamped when the camera saw
+        the hand), unless a configured dropout swallows them."""
+        samples = self.hand_sensor.poll(t)
         dropout = self.config.hand_dropout
         if dropout is not None and dropout[0] <= t < dropout[0] + dropout[1]:
             return
-        hand = self.bench.hand_position()
-        if self._last_hand is not None and math.isfinite(self._last_sample):
-            self._hand_speed = float(
-                np.linalg.norm(hand - self._last_hand) / (t - self._last_sample)
-            )
-        self._last_hand = hand
-        self._last_sample = t
-        noisy = hand[:2] + self.sample_rng.normal(0.0, HAND_NOISE, 2)
-        self.field.add(HUMAN, t, noisy)
-        if self.on_sample is not None:
-            self.on_sample(HUMAN, t, noisy)
+        for sample in samples:
+            stamp, hand = sample.stamp, np.asarray(sample.position)
+            if stamp <= self._last_sample:
+                continue
+            if self._last_hand is not None and math.isfinite(self._last_sample):
+                self._hand_speed = float(
+                    np.linalg.norm(hand - self._last_hand) / (stamp - self._last_sample)
+                )
+            self._last_hand = hand
+            self._last_sample = stamp
+            self._delivered_at = t
+            self.field.add(HUMAN, stamp, hand[:2])
+            if self.on_sample is not None:
+                self.on_sample(HUMAN, stamp, hand[:2])
 
     def _measure(self, t: float) -> dict[str, ArmReading]:
         readings = {}
@@ -379,7 +459,7 @@ class Episode:
             job = self.robot.job(arm)
             if job is not None and job[0].value in ("task", "demo") and job[1] is not None:
                 self._recent[job[1]] = t
-        if self._last_hand is None or abs(self._last_sample - t) > 1e-9:
+        if self._last_hand is None or self._delivered_at != t:
             return
         for node, seen in list(self._recent.items()):
             if t - seen > INTRUSION_MEMORY:
@@ -410,7 +490,6 @@ class Episode:
 
     def result(self) -> ScenarioResult:
         """What happened so far (the whole episode once :attr:`finished`)."""
-        self._drain_human()
         events = sorted(self.events, key=lambda e: e["t"])
         completed = self.completed_at is not None
         metrics = EpisodeMetrics(
@@ -435,11 +514,21 @@ class Episode:
             events=events,
             metrics=metrics,
             learned_order=learned,
+            stop_reason=self.stop_reason,
         )
 
 
-def run_scenario(config: ScenarioConfig, *, record: str | Path | None = None) -> ScenarioResult:
+def run_scenario(
+    config: ScenarioConfig,
+    *,
+    record: str | Path | None = None,
+    reinforce: str | Path | None = None,
+) -> ScenarioResult:
     """Play one episode and return its result (deterministic for a given config).
+
+    With ``reinforce`` (a skill library folder), every execution whose goal the world
+    confirmed is counted into that library's skill graphs (``cobench skill show`` shows the
+    counts); the episode itself plays the shipped skills, so its result is the same.
 
     With ``record`` (an ``.mcap`` path), the episode also publishes its topics on its bus
     (hand, workbench state, social force, decisions with their observations, scenario and
@@ -447,10 +536,15 @@ def run_scenario(config: ScenarioConfig, *, record: str | Path | None = None) ->
     A bad path raises ``RecordingError`` before the episode starts.
     """
     if record is not None:
+        if reinforce is not None:
+            raise ValueError("record and reinforce are separate runs: give one of them")
         return _run_recorded(config, record)
     with tempfile.TemporaryDirectory(prefix="cobench-episode-") as folder:
         episode = Episode(config, Path(folder) / f"{TASK}.taskdb")
         try:
+            if reinforce is not None:
+                reinforcer = SkillReinforcer(SkillLibrary(reinforce), episode.plans)
+                episode.on_robot_events = reinforcer.observe
             return episode.run()
         finally:
             episode.close()

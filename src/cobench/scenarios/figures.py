@@ -7,15 +7,11 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from cobench.scenarios.config import Policy
-from cobench.scenarios.hooks import HumanArgs, ScenarioHooks
-from cobench.scenarios.humans import (
-    FIG4_LESSONS,
-    HUMAN,
-    Instructor,
-    Partner,
-    ScriptedHuman,
-    Student,
-)
+from cobench.scenarios.hooks import ScenarioHooks
+from cobench.scenarios.people import HUMAN, Human
+from cobench.scenarios.people.instructor import Instructor
+from cobench.scenarios.people.partner import Partner
+from cobench.scenarios.people.student import Student
 from cobench.scenarios.robot import ROBOT
 from cobench.tasks import Status, snapshot_node
 
@@ -24,11 +20,12 @@ if TYPE_CHECKING:
 
 
 class StudentScenario(ScenarioHooks):
-    """Fig. 4: the human instructs, gesturing at the skill to run next; the robot, a student,
-    learns the order. Measures how often the robot followed the last gesture (``guided``)."""
+    """Fig. 4: the human instructs in an order of their own, gesturing at the place of the
+    step to do next; the robot, a student, learns the order. Measures how often the robot
+    started the step the instructor last gestured at (``guided``)."""
 
-    def initialize_episode(self, episode: Episode, human: HumanArgs) -> ScriptedHuman:
-        return Instructor(*human, lessons=FIG4_LESSONS)
+    def initialize_episode(self, episode: Episode) -> Human:
+        return Instructor(episode.traits, episode.person_rng)
 
     def metrics(self, episode: Episode, events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         return {"guided": guided_fraction(events)}
@@ -38,19 +35,21 @@ class StudentScenario(ScenarioHooks):
 
 
 class PeerScenario(ScenarioHooks):
-    """Fig. 5: the human, a partner already at the table, builds alongside the robot."""
+    """Fig. 5: the human, a partner already at the table with a role of their own in mind,
+    builds alongside the robot."""
 
-    def initialize_episode(self, episode: Episode, human: HumanArgs) -> ScriptedHuman:
-        return Partner(*human)
+    def initialize_episode(self, episode: Episode) -> Human:
+        return Partner(episode.traits, episode.person_rng)
 
 
 class InstructorScenario(ScenarioHooks):
-    """Fig. 6: the robot teaches in staged demonstrations; the human, a student, takes each
-    lesson up. Done when every lesson is done (under the random baseline, which does not
-    teach, when the structure stands as in the other scenarios)."""
+    """Fig. 6: the robot teaches in staged demonstrations; the human, a student, learns each
+    lesson from watching and then does it on the blocks. Done when every lesson is done (the
+    robot completes a lesson only once its result holds in the world; under the random
+    baseline, which does not teach, when the structure stands as in the other scenarios)."""
 
-    def initialize_episode(self, episode: Episode, human: HumanArgs) -> ScriptedHuman:
-        return Student(*human, plans=episode.plans)
+    def initialize_episode(self, episode: Episode) -> Human:
+        return Student(episode.traits, episode.person_rng)
 
     def goal_node(self, episode: Episode) -> str:
         return "lessons"

@@ -7,13 +7,14 @@ tick, when the episode's goal is reached and what it measures beyond the common 
 is dm_control's Environment/Task split. Each control tick the Episode:
 
 1. steps the physics and stamps the time ``t`` (and tells the clock's observers);
-2. calls :meth:`ScenarioHooks.before_step`: the human acts;
+2. calls :meth:`ScenarioHooks.before_step`: the person takes in what they see (the world and
+   the tablet, never the robot's internals) and acts;
 3. samples the hand, measures separations and conflicts, and ticks the robot's executive once
    ``t`` reaches the scenario's ``robot_start``;
 4. counts intrusions and idle time, then calls :meth:`ScenarioHooks.after_step`;
 5. every 0.1 s, asks :meth:`ScenarioHooks.should_terminate` whether the goal is reached.
 
-:meth:`ScenarioHooks.initialize_episode` builds the human when the episode starts;
+:meth:`ScenarioHooks.initialize_episode` builds the person when the episode starts;
 :meth:`ScenarioHooks.metrics` adds the scenario's own numbers to the result.
 """
 
@@ -22,17 +23,13 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
-from cobench.scenarios.humans import ScriptedHuman
+from cobench.scenarios.people import Human
 from cobench.scenarios.registry import ScenarioSpec
 from cobench.scene import predicates
 from cobench.tasks import Status
 
 if TYPE_CHECKING:
     from cobench.scenarios.episode import Episode
-
-HumanArgs = tuple[Any, ...]
-"""What every scripted human is built from: the bench, its task tree client, the skill
-regions, the episode's variation and its random generator."""
 
 
 class ScenarioHooks:
@@ -42,13 +39,14 @@ class ScenarioHooks:
     def __init__(self, spec: ScenarioSpec) -> None:
         self.spec = spec
 
-    def initialize_episode(self, episode: Episode, human: HumanArgs) -> ScriptedHuman:
-        """The episode's scripted human, built from ``human`` (called once, at the start)."""
-        raise NotImplementedError(f"scenario {self.spec.name} has no scripted human")
+    def initialize_episode(self, episode: Episode) -> Human:
+        """The episode's simulated person (called once, at the start), drawn from the
+        episode's ``person_rng`` and moving as its ``traits`` say."""
+        raise NotImplementedError(f"scenario {self.spec.name} has no simulated person")
 
     def before_step(self, episode: Episode, t: float) -> None:
-        """Each tick, after the physics: the human acts."""
-        episode.human.update(t, episode.robot)
+        """Each tick, after the physics: the person sees and acts."""
+        episode.let_person_act(t)
 
     def after_step(self, episode: Episode, t: float) -> None:
         """Each tick, after the robot and the bookkeeping (nothing by default)."""

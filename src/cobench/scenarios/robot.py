@@ -7,17 +7,17 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from typing import Any
 
-from cobench.planning import Mode, RolePlanner, read_task_view
+from cobench.planning import Mode, PlannerParams, RolePlanner, read_task_view
 from cobench.robot.controller import ArmController
 from cobench.runtime.executive import (
     CooperativeExecutive,
     ExecutiveParams,
     NodePlan,
     TaskTreePort,
+    Workspace,
     plan_nodes,
 )
 from cobench.scenarios.config import Policy, ScenarioConfig
-from cobench.scenarios.humans import FIG6_LESSONS
 from cobench.scene import layout, predicates
 from cobench.sim.skill_world import arm_solver
 from cobench.skills.features import World, retarget
@@ -31,12 +31,23 @@ ROBOT = "robot"
 TASK = "construction"
 """The task every scenario of the suite builds."""
 
+LOCATED = 0.08
+"""A student's hand this close (m) to the blue block's centre has located it."""
 
-def goal_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bool | None]:
-    """The executive's ``confirm``: whether a construction skill node's goal holds in the
-    world as ``state()`` gives it now (``None`` for a node without a predicate)."""
-    checks: dict[str, Callable[[predicates.WorldState], bool]] = {
-        "locate_blue": lambda s: predicates.block_reached(s, "right_arm", "blue_block", 0.09),
+FIG6_LESSONS = ("locate_blue", "push_blue", "pickup_red", "place_red")
+"""What the instructor robot teaches by default, in the paper's order (Fig. 6)."""
+
+
+WorldCheck = Callable[[predicates.WorldState], bool]
+
+
+def _node_checks(
+    state: Callable[[], predicates.WorldState], located: WorldCheck
+) -> Callable[[str], bool | None]:
+    """Whether a construction skill node's result holds in the world as ``state()`` gives it
+    now (``None`` for a node without a predicate); ``located`` is what locating blue means."""
+    checks: dict[str, WorldCheck] = {
+        "locate_blue": located,
         "push_blue": predicates.bases_joined,
         "pickup_red": lambda s: predicates.block_lifted(s, "red_block"),
         "place_red": predicates.red_on_top,
@@ -47,6 +58,22 @@ def goal_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bo
         return None if check is None else check(state())
 
     return confirm
+
+
+def goal_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bool | None]:
+    """The executive's ``confirm``: whether a construction skill node's goal holds in the
+    world as ``state()`` gives it now (``None`` for a node without a predicate)."""
+    return _node_checks(
+        state, lambda s: predicates.block_reached(s, "right_arm", "blue_block", 0.09)
+    )
+
+
+def lesson_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], bool | None]:
+    """The instructor's ``confirm_lesson``: whether the student's result of a lesson holds in
+    the world (``None`` for a node without a predicate): the person's hand at the blue block
+    (locate), the bases joined (push), the top piece lifted (pick up) or on the bases
+    (place)."""
+    return _node_checks(state, lambda s: predicates.block_reached(s, "hand", "blue_block", LOCATED))
 
 
 def lesson_order(config: ScenarioConfig) -> tuple[str, ...] | None:
@@ -68,11 +95,16 @@ def robot_executive(
     or as its own node (``cobench node executive``). ``state`` gives the world predicates
     their snapshot; IK needs no simulator (:func:`arm_solver`)."""
     planner_mode = Mode.PEER if config.policy is Policy.RANDOM else config.mode
-    params = ExecutiveParams(pause_when_stale=config.policy is not Policy.RANDOM, round_pause=1.5)
+    reading = config.reading
+    params = ExecutiveParams(
+        pause_when_stale=config.policy is not Policy.RANDOM,
+        round_pause=1.5,
+        workspace=Workspace(reading.workspace),
+    )
     rest = shipped_library().load("rest")
     return CooperativeExecutive(
         ROBOT,
-        RolePlanner(planner_mode),
+        RolePlanner(planner_mode, PlannerParams(trigger_reading=reading.trigger_reading)),
         tree,
         plans,
         controllers,
@@ -81,6 +113,7 @@ def robot_executive(
         layout.arm_base_pose,
         {arm: retarget(rest, arm) for arm in layout.ARM_NAMES},
         confirm=goal_check(state),
+        confirm_lesson=lesson_check(state),
         order=lesson_order(config),
         params=params,
         seed=config.seed,
@@ -88,8 +121,12 @@ def robot_executive(
 
 
 def social_force_params(config: ScenarioConfig) -> SocialForceParams:
-    """The estimator's parameters for ``config`` (``lead = 2`` for the lead2 baseline)."""
-    return SocialForceParams(lead=2.0 if config.policy is Policy.LEAD2 else 1.0)
+    """The estimator's parameters for ``config``: ``lead = 2`` for the lead2 baseline, the
+    smallest semi-axis the reading's ellipse floor."""
+    return SocialForceParams(
+        lead=2.0 if config.policy is Policy.LEAD2 else 1.0,
+        min_axis=config.reading.ellipse_floor,
+    )
 
 
 def plans_of(snapshot: Mapping[str, Any]) -> dict[str, NodePlan]:

@@ -152,13 +152,13 @@ class HumanScript:
                     Action(
                         kind=entry["action"],
                         duration=entry.get("duration", 1.0),
-                        target=_floats(entry.get("target")),
+                        target=_floats(entry.get("target"), "target"),
                         block=entry.get("block"),
-                        to=_floats(entry.get("to")),
+                        to=_floats(entry.get("to"), "to"),
                         label=str(entry.get("label", "")),
                     )
                 )
-            except (ScriptError, TypeError) as error:
+            except (TypeError, ValueError) as error:  # ScriptError, or a non-number
                 raise ScriptError(f"{source}: actions[{k}]: {error}") from None
         return cls(
             actions=tuple(actions),
@@ -180,12 +180,15 @@ class HumanScript:
         return cls.from_dict(data, source=str(path))
 
 
-def _floats(value: Any) -> tuple[float, ...] | None:
+def _floats(value: Any, name: str) -> tuple[float, ...] | None:
     if value is None:
         return None
     if not isinstance(value, Sequence) or isinstance(value, str):
-        raise ScriptError(f"expected a list of numbers, got {value!r}")
-    return tuple(float(v) for v in value)
+        raise ScriptError(f"{name}: expected a list of numbers, got {value!r}")
+    try:
+        return tuple(float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ScriptError(f"{name}: expected a list of numbers, got {value!r}") from None
 
 
 @dataclass(slots=True)

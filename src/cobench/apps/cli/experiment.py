@@ -43,6 +43,7 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--json", action="store_true", help="print the summary as one JSON object on stdout"
     )
     experiment.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    options.add_hand(experiment)
     # ``handler`` is what ``cobench.apps.cli.parser.main`` calls; ``func`` names the same function.
     experiment.set_defaults(handler=main, func=main)
 
@@ -58,6 +59,7 @@ def main(args: argparse.Namespace) -> int:
             out,
             jobs=args.jobs,
             progress=not args.no_progress,
+            hand=args.hand,
         )
     except ValueError as error:
         print(f"cobench experiment: error: {error}", file=sys.stderr)
@@ -80,7 +82,8 @@ def print_table(report: sweep.ExperimentReport, stream: TextIO) -> None:
         f"{'stops':>6} {'idle s':>7} {'min sep m':>9}"
     )
     print(
-        f"{report.mode.value} mode, {report.episodes} episodes from seed {report.seed}",
+        f"{report.mode.value} mode, {report.episodes} episodes from seed {report.seed}, "
+        f"hand samples from the {report.hand}",
         file=stream,
     )
     print(header, file=stream)

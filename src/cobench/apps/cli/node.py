@@ -78,6 +78,13 @@ def configure(
         "--lead", type=float, default=1.0, help="inertia steps the ellipse is projected (1)"
     )
     force.add_argument(
+        "--min-axis",
+        type=float,
+        default=0.01,
+        metavar="M",
+        help="the ellipse's smallest semi-axis, m (0.01; a scenario robot uses a hand's extent)",
+    )
+    force.add_argument(
         "--sim-time",
         action="store_true",
         help="simulation: also publish the estimate at every /clock tick (reliably)",
@@ -265,6 +272,7 @@ def run_social_force(args: argparse.Namespace) -> int:
         dims=args.dims,
         source=args.source,
         lead=args.lead,
+        min_axis=args.min_axis,
         sim_time=args.sim_time,
         bus=bus_options(args),
     )

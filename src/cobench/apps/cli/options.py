@@ -11,6 +11,8 @@ import argparse
 import os
 from pathlib import Path
 
+from cobench.scenarios.config import HAND_SOURCES
+
 TOKEN_VARIABLE = "COBENCH_TOKEN"
 """The environment variable a bus token is read from, which keeps it out of the process list."""
 
@@ -40,6 +42,18 @@ def add_connect(
 def add_seed(parser: argparse.ArgumentParser, help: str) -> None:
     """``--seed N`` (default 0): what seeds the run's random generators."""
     parser.add_argument("--seed", type=int, default=0, help=help)
+
+
+def add_hand(parser: argparse.ArgumentParser) -> None:
+    """``--hand model|tracker``: where the robot's hand samples come from."""
+    parser.add_argument(
+        "--hand",
+        choices=list(HAND_SOURCES),
+        default="model",
+        help="the robot's hand samples: model (the true hand with the tracker's fitted error, "
+        "latency and misses; default) or tracker (the hand tracker on the virtual Kinect's "
+        "rendered point clouds, 15 Hz; about 8x slower)",
+    )
 
 
 def add_json(parser: argparse.ArgumentParser, help: str = "print one JSON object") -> None:

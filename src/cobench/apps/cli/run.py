@@ -37,10 +37,11 @@ def add_parser(commands: Any) -> None:
     run = commands.add_parser(
         "run",
         help="play a figure of the paper (fig4 student, fig5 peer, fig6 instructor)",
-        description="Plays one scenario on the simulated workbench with a scripted human and "
-        "prints what happened: fig4, the robot as a student led by gestures; fig5, the robot "
-        "and the human as peers; fig6, the robot teaching in staged demonstrations. Exit 0 "
-        "when the scenario completed, 1 when it did not.",
+        description="Plays one scenario on the simulated workbench with a simulated person "
+        "(who sees only what a person at the table sees) and prints what happened: fig4, the "
+        "robot as a student led by gestures; fig5, the robot and the human as peers; fig6, "
+        "the robot teaching in staged demonstrations. Exit 0 when the scenario completed, 1 "
+        "when it did not.",
     )
     run.add_argument("scenario", choices=list(SCENARIOS), help="which figure")
     options.add_seed(run, "seed of the episode (default 0)")
@@ -51,6 +52,7 @@ def add_parser(commands: Any) -> None:
         help="the paper's planner (social, default) or a baseline (random, lead2)",
     )
     options.add_json(run)
+    options.add_hand(run)
     run.add_argument(
         "--max-time", type=float, default=120.0, help="simulated seconds at most (default 120)"
     )
@@ -74,6 +76,14 @@ def add_parser(commands: Any) -> None:
         "record every topic of the episode to an MCAP file, in simulated time (the hand "
         "as geometry_msgs/PointStamped, the rest as JSON); cobench replay FILE.mcap makes its "
         "decisions again. With --distributed, a cobench record process records the bus",
+    )
+    run.add_argument(
+        "--reinforce",
+        type=Path,
+        metavar="DIR",
+        help="count every execution whose goal the world confirmed into the skill library in "
+        "DIR (shipped skills are copied in first; cobench skill show NAME --library DIR shows "
+        "the counts)",
     )
     run.add_argument(
         "--distributed",
@@ -121,9 +131,17 @@ def main(args: argparse.Namespace) -> int:
             policy=Policy(args.policy),
             order=order,
             max_time=args.max_time,
+            hand=args.hand,
         )
     except (OrderingError, ValueError) as error:
         print(f"cobench run: {error}", file=sys.stderr)
+        return 2
+    if args.reinforce is not None and (args.distributed or args.record is not None):
+        print(
+            "cobench run: --reinforce counts an embedded run's executions; it cannot be "
+            "combined with --distributed or --record",
+            file=sys.stderr,
+        )
         return 2
     if args.distributed:
         from cobench.runtime.recording import RecordingError
@@ -138,7 +156,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"cobench run: {error}", file=sys.stderr)
             return 1
     elif args.record is None:
-        out = run_scenario(config).to_dict()
+        out = run_scenario(config, reinforce=args.reinforce).to_dict()
     else:
         from cobench.runtime.recording import RecordingError
 

@@ -109,7 +109,7 @@ def _check_out_dir(out_dir: Path) -> None:
 
 
 def episode_configs(
-    mode: str | Mode, episodes: int, seed: int, policy: Policy | str
+    mode: str | Mode, episodes: int, seed: int, policy: Policy | str, hand: str = "model"
 ) -> list[ScenarioConfig]:
     """The episodes of an experiment under one policy.
 
@@ -136,6 +136,7 @@ def episode_configs(
             seed=seed + i,
             policy=chosen,
             variation=Variation.sample(np.random.default_rng([seed, i])),
+            hand=hand,
         )
         for i in range(episodes)
     ]
@@ -233,12 +234,18 @@ class ExperimentReport:
         """The paper's planner's summary."""
         return self.summaries[Policy.SOCIAL]
 
+    @property
+    def hand(self) -> str:
+        """Where the episodes' hand samples came from (``model`` or ``tracker``)."""
+        return self.results[Policy.SOCIAL][0].config.hand
+
     def to_dict(self) -> dict[str, Any]:
         """The object ``summary.json`` holds and ``cobench experiment --json`` prints."""
         return {
             "mode": self.mode.value,
             "episodes": self.episodes,
             "seed": self.seed,
+            "hand": self.hand,
             "metrics": self.metrics.to_dict(),
             "baselines": {p.value: self.summaries[p].to_dict() for p in BASELINES},
             "out": str(self.out),
@@ -364,6 +371,7 @@ def run_experiment(
     jobs: int | None = None,
     runner: Runner | None = None,
     progress: bool = True,
+    hand: str = "model",
 ) -> ExperimentReport:
     """Play ``episodes`` random episodes of ``mode``'s scenario under every policy in
     :data:`POLICIES`, and write the files in :data:`FILES` into ``out_dir``.
@@ -378,6 +386,7 @@ def run_experiment(
             process, more in a pool of "spawn" processes (``runner`` must then be picklable).
         runner: plays one episode (default :func:`default_runner`).
         progress: show a progress bar on stderr.
+        hand: where the robot's hand samples come from (``model`` or ``tracker``).
 
     Returns:
         The report; its ``to_dict()`` is also written as ``summary.json``.
@@ -394,7 +403,7 @@ def run_experiment(
     play = default_runner() if runner is None else runner
     workers = min(_check_jobs(jobs, play), episodes * len(POLICIES))
 
-    configs = [c for p in POLICIES for c in episode_configs(checked_mode, episodes, seed, p)]
+    configs = [c for p in POLICIES for c in episode_configs(checked_mode, episodes, seed, p, hand)]
     description = f"{checked_mode.value} ({MODE_SCENARIOS[checked_mode]})"
     with tqdm(
         total=len(configs), desc=description, unit="episode", file=sys.stderr, disable=not progress

@@ -10,9 +10,16 @@ demonstration) and ``plans`` (which arm runs each skill node).
 
 from cobench.runtime.executive.executive import CooperativeExecutive
 from cobench.runtime.executive.jobs import Work
-from cobench.runtime.executive.params import ExecutiveParams
-from cobench.runtime.executive.plans import NodePlan, PlanError, keyframe_positions, plan_nodes
+from cobench.runtime.executive.params import ExecutiveParams, Workspace
+from cobench.runtime.executive.plans import (
+    NodePlan,
+    PlanError,
+    keyframe_positions,
+    plan_nodes,
+    workspace_positions,
+)
 from cobench.runtime.executive.ports import Event, ExecutiveView, GoalCheck, TaskTreePort
+from cobench.runtime.executive.reinforce import SkillReinforcer
 from cobench.runtime.executive.senses import ArmReading, Senses, zero_force
 
 __all__ = [
@@ -25,9 +32,12 @@ __all__ = [
     "NodePlan",
     "PlanError",
     "Senses",
+    "SkillReinforcer",
     "TaskTreePort",
     "Work",
+    "Workspace",
     "keyframe_positions",
     "plan_nodes",
+    "workspace_positions",
     "zero_force",
 ]

@@ -30,15 +30,16 @@ from cobench.planning import (
     read_task_view,
 )
 from cobench.robot.controller import ArmController
+from cobench.runtime.executive.anchoring import AnchoredWorld
 from cobench.runtime.executive.approach import approach_skill
 from cobench.runtime.executive.guards import Guards
 from cobench.runtime.executive.jobs import Job, Work
-from cobench.runtime.executive.params import ExecutiveParams
-from cobench.runtime.executive.plans import BasePose, NodePlan, keyframe_positions
+from cobench.runtime.executive.params import ExecutiveParams, Workspace
+from cobench.runtime.executive.plans import BasePose, NodePlan, workspace_positions
 from cobench.runtime.executive.ports import DecisionHook, Event, GoalCheck, TaskTreePort
 from cobench.runtime.executive.senses import Senses
 from cobench.skills.executor import ExecutionState, SkillExecutor, Solver, staged_demonstration
-from cobench.skills.features import World
+from cobench.skills.features import World, state_reference
 from cobench.skills.model import Skill, SkillError, stage_count
 from cobench.tasks import Status, TaskTreeError
 
@@ -57,6 +58,8 @@ class CooperativeExecutive:
         base_pose: arm name -> world pose of its base (keyframe positions of joint keyframes).
         rest: arm name -> a joint-space skill that takes the arm to its rest pose.
         confirm: the world check of a skill node's goal (``None``: trust every skill).
+        confirm_lesson: instructor: the world check that the student did a lesson (``None``,
+            or ``None`` from it for a node: the trigger alone completes the lesson).
         order: instructor: skill node ids in teaching order (``None``: tree order).
         params: rates and guards.
         seed: the planner's tie-breaking seed.
@@ -78,6 +81,7 @@ class CooperativeExecutive:
         rest: Mapping[str, Skill],
         *,
         confirm: GoalCheck | None = None,
+        confirm_lesson: GoalCheck | None = None,
         order: Sequence[str] | None = None,
         params: ExecutiveParams | None = None,
         seed: int = 0,
@@ -92,6 +96,7 @@ class CooperativeExecutive:
         self.base_pose = base_pose
         self.rest = dict(rest)
         self.confirm = confirm
+        self.confirm_lesson = confirm_lesson
         self.order = None if order is None else tuple(order)
         self.params = ExecutiveParams() if params is None else params
         self.seed = int(seed)
@@ -120,6 +125,9 @@ class CooperativeExecutive:
         self._rounds: dict[str, int] = {}
         self._failures: dict[str, int] = {}
         self._cooling: dict[str, float] = {}
+        self._watching: dict[str, float] = {}
+        self._armed: set[str] = set()
+        self._anchors: dict[str, World] = {}
         self._last_refusal: tuple[str, str, str] | None = None
         self._t = -math.inf
         self.events: list[Event] = []
@@ -258,6 +266,9 @@ class CooperativeExecutive:
     def _finish_failed(self, job: Job, reason: str) -> None:
         if job.work in (Work.DEMO, Work.APPROACH) and job.node is not None:
             self._next_round[job.node] = self._t + self.params.round_pause  # not at once
+            arm = self.plans[job.node].arm
+            if not self._is_active(arm):  # a round it could not play ends back at rest
+                self._retreat(arm, job.node, self._t)
         if job.work is not Work.TASK or job.node is None:
             return
         self._request("fail", job.node, reason=reason)
@@ -279,11 +290,13 @@ class CooperativeExecutive:
         t: float,
         keyframes: Sequence[str] | None = None,
         round_: int = 0,
+        world: World | None = None,
     ) -> bool:
         current = self._jobs.get(arm)
         if current is not None and current.executor.active:
             current.executor.abort(t)
         executor = self._executors[arm]
+        executor.world = self.world if world is None else world
         try:
             executor.start(skill, t, keyframes)
         except (SkillError, KeyError) as error:
@@ -301,8 +314,9 @@ class CooperativeExecutive:
     # -- decisions ------------------------------------------------------------------------
 
     def observe(self, senses: Senses, snapshot: Mapping[str, Any]) -> Observation:
-        """The planner's observation now: the snapshot, the force, keyframe positions of
-        every unfinished skill node (table plane), what this robot holds and executes."""
+        """The planner's observation now: the snapshot, the force, where every unfinished
+        skill node works (table plane; its keyframes, or its workspace as ``params.workspace``
+        says, goal keyframe last), what this robot holds and executes."""
         view = read_task_view(snapshot)
         held = next((r.id for r in view.roles if not r.done and self.agent in r.owners), None)
         executing = self.executing
@@ -310,7 +324,18 @@ class CooperativeExecutive:
         for node, leaf in view.leaves.items():
             plan = None if leaf.status is Status.DONE else self.plans.get(node)
             if plan is not None:
-                points = keyframe_positions(plan, self.world, self.base_pose)
+                workspace = self.params.workspace
+                points = workspace_positions(
+                    plan,
+                    self.world,
+                    self.base_pose,
+                    path_step=None if workspace is Workspace.KEYFRAMES else self.params.path_step,
+                    object_radius=(
+                        self.params.object_radius
+                        if workspace is Workspace.PATH_AND_OBJECTS
+                        else None
+                    ),
+                )
                 keyframes[node] = points[:, :2]
         return Observation(
             t=senses.t,
@@ -362,6 +387,7 @@ class CooperativeExecutive:
         elif action is Action.TEACH:
             assert decision.role is not None
             assert decision.skill is not None
+            self._armed.add(decision.skill)  # below the trigger: a rise from here counts
             self._teach(observation, decision.role, decision.skill, decision.reason, t)
         elif action is Action.COMPLETE:
             assert decision.role is not None
@@ -410,6 +436,15 @@ class CooperativeExecutive:
     def _teach(self, observation: Observation, role: str, node: str, reason: str, t: float) -> None:
         if not self._hold_role(observation.role, role, t):
             return
+        if node in self._watching:
+            if self._lesson_done(node):
+                self._complete_lesson(node, reason)
+                return
+            if t - self._watching[node] < self.params.lesson_watch:
+                return  # the student is at it: no demonstration in their way
+            del self._watching[node]
+            self._anchors.pop(node, None)  # the student may have moved things: look again
+            self._event("not_taken_up", node, waited=self.params.lesson_watch)
         plan = self.plans[node]
         if self._lesson_status(observation, role, node) in (Status.CLAIMED, Status.FAILED):
             if not self._request("start", node, reason=reason):
@@ -424,13 +459,32 @@ class CooperativeExecutive:
         sequence = staged_demonstration(plan.skill, round_)
         if not sequence:
             return
+        world = self._anchor(node)
         if plan.arm in self._at_rest:
             above = approach_skill(plan.skill, self.params.approach_lift)
-            if above is not None and self._start(plan.arm, Work.APPROACH, node, above, t):
+            if above is not None and self._start(
+                plan.arm, Work.APPROACH, node, above, t, world=world
+            ):
                 return
-        if self._start(plan.arm, Work.DEMO, node, plan.skill, t, sequence, round_):
+        if self._start(plan.arm, Work.DEMO, node, plan.skill, t, sequence, round_, world):
             self._rounds[node] = round_
             self._event("stage", node, arm=plan.arm, round=round_, keyframes=list(sequence))
+
+    def _anchor(self, node: str) -> World:
+        """The world a lesson's demonstrations follow (see ``anchor_demonstrations``)."""
+        if not self.params.anchor_demonstrations:
+            return self.world
+        anchored = self._anchors.get(node)
+        if anchored is None:
+            skill = self.plans[node].skill
+            names = {state_reference(skill, skill.state(sid)) for sid in skill.path()}
+            anchored = AnchoredWorld(
+                self.world,
+                sorted(n for n in names if n is not None),
+                self.params.demonstration_lift,
+            )
+            self._anchors[node] = anchored
+        return anchored
 
     def _taken_up(self, observation: Observation, decision: Decision, t: float) -> None:
         node, role = decision.skill, decision.role
@@ -438,19 +492,32 @@ class CooperativeExecutive:
         assert role is not None
         if not self._hold_role(observation.role, role, t):
             return
+        if node not in self._watching and node not in self._armed:
+            return  # force there since the lesson began (the last lesson's hand): not a take-up
         plan = self.plans[node]
-        score = decision.scores[role].score if role in decision.scores else 0.0
         if self._lesson_status(observation, role, node) is Status.CLAIMED:
             self._request("start", node)
-        if not self._request("complete", node, reason=decision.reason):
-            return
-        self._event("trigger", node, force=round(score, 4), reason=decision.reason)
-        self._event("complete", node, rounds=self._rounds.get(node, 0))
-        job = self._jobs.get(plan.arm)
-        if job is not None and job.executor.active and job.work is not Work.RETREAT:
-            job.executor.abort(t)  # a round or the approach to one: the student has it now
-        if not self._is_active(plan.arm) and plan.arm not in self._at_rest:
-            self._retreat(plan.arm, node, t)  # out of the way of the student taking it up
+        if node not in self._watching:
+            score = decision.scores[role].score if role in decision.scores else 0.0
+            self._event("trigger", node, force=round(score, 4), reason=decision.reason)
+            self._watching[node] = t
+            job = self._jobs.get(plan.arm)
+            if job is not None and job.executor.active and job.work is not Work.RETREAT:
+                job.executor.abort(t)  # a round or the approach to one: the student has it
+            if not self._is_active(plan.arm) and plan.arm not in self._at_rest:
+                self._retreat(plan.arm, node, t)  # out of the way of the student
+        if self._lesson_done(node):
+            self._complete_lesson(node, decision.reason)
+
+    def _lesson_done(self, node: str) -> bool:
+        """Whether the student's result holds (always, without a lesson check)."""
+        verdict = None if self.confirm_lesson is None else self.confirm_lesson(node)
+        return verdict is not False
+
+    def _complete_lesson(self, node: str, reason: str) -> None:
+        if self._request("complete", node, reason=reason):
+            self._watching.pop(node, None)
+            self._event("complete", node, rounds=self._rounds.get(node, 0))
 
     # -- the task tree ----------------------------------------------------------------------
 

@@ -3,9 +3,26 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 from cobench.planning.separation import SeparationParams
 from cobench.validation import positive
+
+
+class Workspace(StrEnum):
+    """Where the executive reads the other agents' social force on a skill node: the points
+    it gives the planner for the node (the planner scores the force there)."""
+
+    KEYFRAMES = "keyframes"
+    """The gripper's keyframe positions only (they may lie several cm beside the object the
+    skill works on)."""
+
+    PATH = "path"
+    """The keyframes and the straight path between consecutive ones."""
+
+    PATH_AND_OBJECTS = "path+objects"
+    """The path and the objects the skill's keyframes are relative to, where they are now:
+    a hand at the block the skill works on is on its workspace, from whatever side it came."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,6 +49,17 @@ class ExecutiveParams:
         max_failures: a skill node that fails this often in a row is given up: its role is
             released and not claimed again for ``give_up_pause`` seconds.
         give_up_pause: see ``max_failures``.
+        workspace: where the force on a skill node is read (:class:`Workspace`).
+        path_step: with a path workspace, the largest gap (m) between points read along it.
+        object_radius: with objects in the workspace, an object is read at its centre and on
+            a circle this wide (m) around it: a hand at the object's side is at the object.
+        anchor_demonstrations: instructor: every round of a lesson's demonstration follows the
+            objects where they were when the lesson began, ``demonstration_lift`` higher
+            (``False``: where they are now, on them).
+        demonstration_lift: instructor: how far (m) above its objects a demonstration is
+            shown, so it shows the motion without moving them.
+        lesson_watch: instructor: after the trigger, seconds the robot waits (not teaching)
+            for the lesson's result to hold in the world before it teaches the lesson again.
     """
 
     decision_period: float = 0.05
@@ -46,6 +74,12 @@ class ExecutiveParams:
     speed: float = 1.0
     max_failures: int = 2
     give_up_pause: float = 5.0
+    workspace: Workspace = Workspace.PATH_AND_OBJECTS
+    path_step: float = 0.03
+    object_radius: float = 0.03
+    lesson_watch: float = 10.0
+    anchor_demonstrations: bool = True
+    demonstration_lift: float = 0.07
 
     def __post_init__(self) -> None:
         for name in (
@@ -58,8 +92,19 @@ class ExecutiveParams:
             "retreat_clearance",
             "give_up_pause",
             "speed",
+            "path_step",
+            "object_radius",
+            "demonstration_lift",
+            "lesson_watch",
         ):
             object.__setattr__(self, name, positive("ExecutiveParams", name, getattr(self, name)))
+        try:
+            object.__setattr__(self, "workspace", Workspace(self.workspace))
+        except ValueError:
+            raise ValueError(
+                f"ExecutiveParams.workspace must be one of {[w.value for w in Workspace]}, "
+                f"got {self.workspace!r}"
+            ) from None
         if self.speed > 1:
             raise ValueError(f"ExecutiveParams.speed must be in (0, 1], got {self.speed!r}")
         failures = self.max_failures

@@ -117,3 +117,45 @@ def keyframe_positions(
             q = joint_target(state.values, plan.arm, rest, spec)
             points.append(tcp_position(q, spec, base))
     return np.array(points, dtype=np.float64).reshape(-1, 3)
+
+
+def workspace_positions(
+    plan: NodePlan,
+    world: World,
+    base_pose: BasePose,
+    *,
+    path_step: float | None,
+    object_radius: float | None,
+    spec: ArmSpec = YOUBOT_ARM,
+) -> FloatArray:
+    """Where ``plan``'s skill works (K', 3), goal keyframe last: the objects its keyframes are
+    relative to, where they are now, each as its centre and eight points on a circle of
+    ``object_radius`` (m) around it in the table plane (``None``: no objects), then its
+    keyframes in path order with points on the straight line between consecutive ones at most
+    ``path_step`` (m) apart (``None``: the keyframes alone)."""
+    keyframes = keyframe_positions(plan, world, base_pose, spec)
+    points: list[FloatArray] = []
+    if object_radius is not None:
+        ring = [
+            np.array([np.cos(a), np.sin(a), 0.0]) * object_radius
+            for a in np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
+        ]
+        seen: set[str] = set()
+        for sid in plan.skill.path():
+            reference = state_reference(plan.skill, plan.skill.state(sid))
+            if reference is None or reference in seen:
+                continue
+            seen.add(reference)
+            try:
+                centre = np.asarray(world.object_position(reference), dtype=np.float64)
+            except KeyError:
+                continue
+            points.extend([centre, *(centre + offset for offset in ring)])
+    for k, point in enumerate(keyframes):
+        if k and path_step is not None:
+            previous = keyframes[k - 1]
+            gaps = int(np.ceil(float(np.linalg.norm(point - previous)) / path_step))
+            for step in range(1, gaps):
+                points.append(previous + (point - previous) * (step / gaps))
+        points.append(point)
+    return np.array(points, dtype=np.float64).reshape(-1, 3)

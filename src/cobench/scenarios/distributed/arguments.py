@@ -26,8 +26,13 @@ def scenario_arguments(config: ScenarioConfig) -> list[str]:
     if (
         config.hand_dropout is not None
         or config.variation.to_dict() != type(config.variation)().to_dict()
+        or config.reading != type(config.reading)()
+        or config.hand != "model"
     ):
-        raise ValueError("a distributed run plays the nominal human: no variation, no dropout")
+        raise ValueError(
+            "a distributed run plays the nominal human, the default force reading and the "
+            "hand model: no variation, no dropout, no other reading, no tracker"
+        )
     args = [config.scenario, "--seed", str(config.seed), "--policy", config.policy.value]
     args += ["--max-time", repr(config.max_time)]
     if config.order is not None:

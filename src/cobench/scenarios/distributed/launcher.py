@@ -61,8 +61,9 @@ def run_distributed(
 
         nodes = [node("taskmanager", ["--db", str(database), "--task", TASK])]
         if config.policy is not Policy.RANDOM:
-            lead = social_force_params(config).lead
-            nodes.append(node("social-force", ["--sim-time", "--lead", repr(lead)]))
+            params = social_force_params(config)
+            estimator = ["--lead", repr(params.lead), "--min-axis", repr(params.min_axis)]
+            nodes.append(node("social-force", ["--sim-time", *estimator]))
         nodes.append(node("executive", arguments))
         journal = Path(folder) / "sim.journal"
         sim_args = [*arguments, "--result", str(result_path), "--journal", str(journal)]

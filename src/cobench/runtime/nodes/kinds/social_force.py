@@ -23,6 +23,7 @@ class SocialForceOptions:
         dims: 2 (the table plane) or 3.
         source: the hand topic.
         lead: inertia steps the ellipse is projected ahead.
+        min_axis: the ellipse's smallest semi-axis (m).
         sim_time: simulation: also publish the estimate at every ``/clock`` tick (reliably).
         bus: where it joins the bus.
     """
@@ -31,6 +32,7 @@ class SocialForceOptions:
     dims: int
     source: str
     lead: float
+    min_axis: float
     sim_time: bool
     bus: BusOptions
 
@@ -42,7 +44,7 @@ def run_social_force(options: SocialForceOptions) -> int:
         from cobench.runtime.nodes.social_force import SocialForceNode
         from cobench.socialforce import SocialForceParams
 
-        params = SocialForceParams(lead=options.lead)
+        params = SocialForceParams(lead=options.lead, min_axis=options.min_axis)
         node = SocialForceNode(
             bus,
             options.agent,

@@ -1,0 +1,128 @@
+"""How a person reads the robot from its visible motion: which arm is moving, where it is
+heading, and when it pauses (the end of a demonstration round).
+
+Everything here is built from successive :class:`~cobench.scenarios.people.view.PersonView`
+instances, never from the robot's intent: an arm "heads for" a place when its gripper end is
+close to it or has been closing in on it over the last moments.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Collection, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobench.scenarios.people.view import PersonView
+
+FloatArray = NDArray[np.float64]
+
+MOVING_SPEED = 0.03
+"""An arm whose fastest link is faster than this (m/s) is seen to move."""
+
+NEAR = 0.10
+"""A gripper end this close (m, table plane) to a place is at it."""
+
+CLOSING = 0.04
+"""A gripper end that came this much closer (m) to a place within ``MEMORY`` heads for it."""
+
+MEMORY = 1.0
+"""Seconds of each arm's motion a person keeps in mind."""
+
+TOUCHING = 0.12
+"""An arm with a link this close (m, table plane) to the person's own hand may be moving
+because the hand bumped it: a person does not read that as the robot acting."""
+
+STILL_FOR = 0.3
+"""An arm counts as paused after this long (s) without moving."""
+
+
+class ArmWatch:
+    """What a person has seen the arms do lately."""
+
+    def __init__(self) -> None:
+        self._ends: dict[str, deque[tuple[float, FloatArray]]] = {}
+        self._moving_since: dict[str, float | None] = {}
+        self._still_since: dict[str, float] = {}
+        self._speeds: dict[str, float] = {}
+        self.stops: list[tuple[float, str, FloatArray]] = []
+        """Every time an arm came to a stop after moving: (time, arm, where its gripper end
+        stopped, table plane)."""
+
+    def see(self, view: PersonView) -> None:
+        """Take in one view."""
+        for name, arm in view.arms.items():
+            trail = self._ends.setdefault(name, deque())
+            trail.append((view.t, np.array(arm.end[:2])))
+            while trail and view.t - trail[0][0] > MEMORY:
+                trail.popleft()
+            speed = arm.speed
+            self._speeds[name] = speed
+            if speed > MOVING_SPEED:
+                self._still_since.pop(name, None)
+                if self._moving_since.get(name) is None:
+                    self._moving_since[name] = view.t
+            else:
+                since = self._still_since.setdefault(name, view.t)
+                if self._moving_since.get(name) is not None and view.t - since >= STILL_FOR:
+                    self._moving_since[name] = None
+                    self.stops.append((view.t, name, np.array(arm.end[:2])))
+
+    def moving(self, arm: str) -> bool:
+        """Whether ``arm`` is seen to move now."""
+        return self._speeds.get(arm, 0.0) > MOVING_SPEED
+
+    @staticmethod
+    def bumped(view: PersonView) -> set[str]:
+        """The arms the person's hand is touching or about to."""
+        return {
+            name
+            for name, arm in view.arms.items()
+            if float(np.linalg.norm(arm.links[:, :2] - view.hand[:2], axis=1).min()) < TOUCHING
+        }
+
+    @property
+    def any_moving(self) -> bool:
+        return any(speed > MOVING_SPEED for speed in self._speeds.values())
+
+    def quiet_for(self, t: float) -> float:
+        """Seconds every arm has been still, as of ``t`` (0 while one moves)."""
+        if self.any_moving or not self._still_since:
+            return 0.0
+        return t - max(self._still_since.values())
+
+    def stops_near(self, place: FloatArray, since: float, radius: float) -> int:
+        """How many times since ``since`` an arm stopped within ``radius`` of ``place``."""
+        return sum(
+            1
+            for t, _, end in self.stops
+            if t >= since and float(np.linalg.norm(end - place[:2])) <= radius
+        )
+
+    def heads_for(self, arm: str, place: FloatArray) -> bool:
+        """Whether ``arm`` is moving at ``place``, or has been closing in on it."""
+        trail = self._ends.get(arm)
+        if not trail or not self.moving(arm):
+            return False
+        now = float(np.linalg.norm(trail[-1][1] - place[:2]))
+        if now <= NEAR:
+            return True
+        farthest = max(float(np.linalg.norm(end - place[:2])) for _, end in trail)
+        return farthest - now >= CLOSING
+
+    def heading(
+        self, places: Mapping[str, FloatArray], exclude: Collection[str] = ()
+    ) -> str | None:
+        """The place (by key) some moving arm (not in ``exclude``) heads for, nearest first;
+        ``None`` if none."""
+        best: tuple[float, str] | None = None
+        for arm, trail in self._ends.items():
+            if not trail or arm in exclude:
+                continue
+            for key, place in places.items():
+                if self.heads_for(arm, place):
+                    distance = float(np.linalg.norm(trail[-1][1] - place[:2]))
+                    if best is None or distance < best[0]:
+                        best = (distance, key)
+        return None if best is None else best[1]

@@ -1,0 +1,68 @@
+"""What a simulated person perceives, built from the simulated world and the tablet only:
+:class:`PersonSight` turns the workbench (block poses, the arms' link positions, velocities and
+gripper openings, the person's own hand) and a task tree snapshot into a
+:class:`~cobench.scenarios.people.view.PersonView`.
+
+This is the one place a person's view is made, so nothing of the robot's executive, planner
+or skills can reach a person: only what MuJoCo shows of the bodies and what the tablet shows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from cobench.scenarios.people.view import ArmSight, BlockSight, PersonView, Tablet
+from cobench.scene import layout
+from cobench.sim.workbench import Workbench
+
+LINKS = tuple(range(1, 6))
+"""The arm links a person sees move (link 0 is the fixed base)."""
+
+
+class PersonSight:
+    """Builds a person's view of ``bench``."""
+
+    def __init__(self, bench: Workbench) -> None:
+        self.bench = bench
+        mujoco, model = bench.mujoco, bench.model
+        body = mujoco.mjtObj.mjOBJ_BODY
+        self._links = {
+            arm: tuple(int(mujoco.mj_name2id(model, body, f"{arm}_link_{k}")) for k in LINKS)
+            for arm in layout.ARM_NAMES
+        }
+        self._velocity = np.zeros(6)
+
+    def view(self, t: float, snapshot: Mapping[str, Any], *, hand_busy: bool) -> PersonView:
+        """The view at ``t`` with the tablet showing ``snapshot``."""
+        bench = self.bench
+        blocks = {
+            name: BlockSight(bench.block_position(name), bench.block_quat(name))
+            for name in layout.BLOCK_NAMES
+        }
+        return PersonView(
+            t=t,
+            blocks=blocks,
+            arms={arm: self._arm(arm) for arm in layout.ARM_NAMES},
+            hand=bench.hand_position(),
+            holding=bench.held().get("hand"),
+            hand_busy=hand_busy,
+            tablet=Tablet.from_snapshot(snapshot),
+        )
+
+    def _arm(self, arm: str) -> ArmSight:
+        mujoco, model, data = self.bench.mujoco, self.bench.model, self.bench.data
+        links = self._links[arm]
+        velocities = []
+        for body in links:
+            mujoco.mj_objectVelocity(
+                model, data, mujoco.mjtObj.mjOBJ_XBODY, body, self._velocity, 0
+            )
+            velocities.append(self._velocity[3:].copy())
+        return ArmSight(
+            links=np.array([data.xpos[body] for body in links]),
+            velocities=np.array(velocities),
+            gripper=self.bench.arm(arm).gripper(),
+        )
