@@ -243,3 +243,34 @@ def test_a_run_reinforces_the_skills_it_executed_with_a_confirmed_goal(
     capsys.readouterr()
     assert cobench(["skill", "show", "locate_blue", "--library", str(library)]) == 0
     assert "revision: 2" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_with_the_tracker_in_the_loop_a_peer_still_leaves_the_role_a_person_goes_for() -> None:
+    from cobench.scenarios.hand_sensing import TrackerHandSensor
+
+    seed = PROBES[0]
+    v = variation(seed)
+    person = RoleSeeker(traits_of(v), np.random.default_rng([seed, 7]), "robot")
+    config = ScenarioConfig("fig5", seed=seed, variation=v, max_time=12.0, hand="tracker")
+    with tempfile.TemporaryDirectory() as name:
+        episode = Episode(config, Path(name) / "tree.taskdb", human=person)
+        try:
+            assert isinstance(episode.hand_sensor, TrackerHandSensor)
+            result = episode.run()
+        finally:
+            episode.close()
+    assert result.to_dict()["hand"] == "tracker"
+    assert robot_left(result, person.role)
+
+
+def test_a_student_watching_a_robot_that_builds_without_teaching_copes(folder: Path) -> None:
+    from cobench.scenarios import Policy
+
+    config = ScenarioConfig("fig6", seed=1, policy=Policy.RANDOM, variation=variation(1))
+    student = Student(traits_of(config.variation), np.random.default_rng(1))
+    result, _ = play(config, student, folder)
+    assert result.stop_reason is None
+    assert result.completed, "the random baseline builds the structure itself"
+    rests = [e for e in result.events if e["type"] == "skill_start" and "rest" in e["node"]]
+    assert rests, "the robot ran a rest step, which the student saw on the tablet"

@@ -37,7 +37,7 @@ from cobench.scenarios.people.person import POINT_HEIGHT, Person
 from cobench.scenarios.people.remote import RemotePerson
 from cobench.scenarios.people.student import LearnerModel, Student
 from cobench.scenarios.people.traits import SHORTEST_REACH
-from cobench.scenarios.people.watching import CLOSING, NEAR, STILL_FOR, ArmWatch
+from cobench.scenarios.people.watching import CLOSING, NEAR, ArmWatch
 from cobench.scene import layout
 from cobench.tasks import TaskTree, load_task
 
@@ -299,49 +299,8 @@ def test_an_arm_at_a_place_heads_for_it_only_while_it_moves() -> None:
     assert not at_rest_there.heads_for("right_arm", BLUE)
     arrived = glide("right_arm", RESTS["right_arm"], NEAR_BLUE, 0.0, 1.0)
     assert watched(arrived).heads_for("right_arm", BLUE)
-    settled = arrived + still("right_arm", NEAR_BLUE, 1.0, STILL_FOR + 0.3)
+    settled = arrived + still("right_arm", NEAR_BLUE, 1.0, 0.6)
     assert not watched(settled).heads_for("right_arm", BLUE)
-
-
-def test_an_arm_that_stops_after_moving_is_seen_to_stop_once() -> None:
-    moving = glide("right_arm", RESTS["right_arm"], NEAR_BLUE, 0.0, 0.8)
-    not_yet = watched(moving + still("right_arm", NEAR_BLUE, 0.8, STILL_FOR - TICK))
-    assert not_yet.stops == []
-    watch = watched(moving + still("right_arm", NEAR_BLUE, 0.8, 2.0))
-    ((t, name, where),) = watch.stops
-    assert name == "right_arm"
-    assert 0.8 + STILL_FOR - 1e-9 <= t <= 0.8 + STILL_FOR + TICK + 1e-9
-    np.testing.assert_allclose(where, NEAR_BLUE[:2])
-
-
-def test_a_pause_shorter_than_still_for_is_not_a_stop() -> None:
-    frames = [
-        *glide("right_arm", RESTS["right_arm"], NEAR_BLUE, 0.0, 0.8),
-        *still("right_arm", NEAR_BLUE, 0.8, STILL_FOR - 2 * TICK + 1e-9),
-        *glide("right_arm", NEAR_BLUE, RESTS["right_arm"], 0.8 + STILL_FOR - TICK, 0.8),
-    ]
-    assert watched(frames).stops == []
-    assert watched(still("right_arm", RESTS["right_arm"], 0.0, 2.0)).stops == []
-
-
-def test_stops_are_counted_by_place_and_time() -> None:
-    rest, over_red = RESTS["right_arm"], (-0.36, 0.06, 0.12)
-    frames = [
-        *glide("right_arm", rest, NEAR_BLUE, 0.0, 1.0),
-        *still("right_arm", NEAR_BLUE, 1.0, 1.0),
-        *glide("right_arm", NEAR_BLUE, over_red, 2.0, 1.0),
-        *still("right_arm", over_red, 3.0, 1.0),
-        *glide("right_arm", over_red, NEAR_BLUE, 4.0, 1.0),
-        *still("right_arm", NEAR_BLUE, 5.0, 1.0),
-    ]
-    watch = watched(frames)
-    assert [round(t) for t, _, _ in watch.stops] == [1, 3, 5]
-    assert watch.stops_near(BLUE, since=0.0, radius=0.1) == 2
-    assert watch.stops_near(BLUE, since=2.0, radius=0.1) == 1
-    assert watch.stops_near(RED, since=0.0, radius=0.1) == 1
-    assert watch.stops_near(RED, since=3.5, radius=0.1) == 0
-    assert watch.stops_near(np.array([0.0, -0.3]), since=0.0, radius=0.1) == 0
-    assert watch.stops_near(BLUE, since=0.0, radius=1.0) == 3
 
 
 def test_quiet_for_counts_from_when_the_last_arm_stopped() -> None:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cobench.scenarios.people.knowledge import STEP_BLOCKS, bases_top, step_place
+from cobench.scenarios.people.knowledge import STEP_BLOCKS, arm_homes, bases_top, step_place
 from cobench.scenarios.people.partner import _push_strokes
 from cobench.scenarios.people.person import Person
 from cobench.scenarios.people.traits import MotorTraits
@@ -80,10 +80,13 @@ class Student(Person):
         self._watched = 0.0
         self._chunks = 0
         self._last_t: float | None = None
+        self._homes: dict[str, np.ndarray] = {}
         self._finished_at: float | None = None
         self._picked_from: np.ndarray | None = None
 
     def decide(self, view: PersonView) -> None:
+        if not self._homes:  # the first view: where the arms rest
+            self._homes = arm_homes(view, view.tablet.roles)
         self._decide(view)
         self._last_t = view.t
 
@@ -108,7 +111,7 @@ class Student(Person):
 
     def _on_watching(self, view: PersonView) -> None:
         assert self.lesson is not None
-        place = step_place(view, self.lesson, {})
+        place = step_place(view, self.lesson, self._homes)
         dt = 0.0 if self._last_t is None else view.t - self._last_t
         if any(
             self.watch.moving(name)
@@ -125,7 +128,7 @@ class Student(Person):
 
     def _on_learned(self, view: PersonView) -> None:
         assert self.lesson is not None
-        place = step_place(view, self.lesson, {})
+        place = step_place(view, self.lesson, self._homes)
         clear = all(
             float(np.linalg.norm(arm.end[:2] - place[:2])) > CLEAR for arm in view.arms.values()
         )
@@ -166,7 +169,7 @@ class Student(Person):
                 steps.append({"action": "place", "to": onto, "duration": 3.0})
             self.move(steps, lesson.replace("_", " "))
         else:
-            place = step_place(view, lesson, {}) if lesson in STEP_BLOCKS else None
+            place = step_place(view, lesson, self._homes) if lesson in STEP_BLOCKS else None
             if place is None:
                 self.rest(view)
             else:
@@ -191,7 +194,7 @@ class Student(Person):
 
     def _near_arm(self, view: PersonView) -> bool:
         assert self.lesson is not None
-        place = step_place(view, self.lesson, {})
+        place = step_place(view, self.lesson, self._homes)
         return any(self.watch.heads_for(arm, place) for arm in view.arms)
 
     def _step_back(self, view: PersonView) -> None:

@@ -1,9 +1,9 @@
 """How a person reads the robot from its visible motion: which arm is moving, where it is
-heading, and when it pauses (the end of a demonstration round).
+heading, how long the arms have been still.
 
 Everything here is built from successive :class:`~cobench.scenarios.people.view.PersonView`
-instances, never from the robot's intent: an arm "heads for" a place when its gripper end is
-close to it or has been closing in on it over the last moments.
+instances, never from the robot's intent: an arm "heads for" a place when it moves with its
+gripper end close to the place or closing in on it over the last moments.
 """
 
 from __future__ import annotations
@@ -34,21 +34,14 @@ TOUCHING = 0.12
 """An arm with a link this close (m, table plane) to the person's own hand may be moving
 because the hand bumped it: a person does not read that as the robot acting."""
 
-STILL_FOR = 0.3
-"""An arm counts as paused after this long (s) without moving."""
-
 
 class ArmWatch:
     """What a person has seen the arms do lately."""
 
     def __init__(self) -> None:
         self._ends: dict[str, deque[tuple[float, FloatArray]]] = {}
-        self._moving_since: dict[str, float | None] = {}
         self._still_since: dict[str, float] = {}
         self._speeds: dict[str, float] = {}
-        self.stops: list[tuple[float, str, FloatArray]] = []
-        """Every time an arm came to a stop after moving: (time, arm, where its gripper end
-        stopped, table plane)."""
 
     def see(self, view: PersonView) -> None:
         """Take in one view."""
@@ -61,13 +54,8 @@ class ArmWatch:
             self._speeds[name] = speed
             if speed > MOVING_SPEED:
                 self._still_since.pop(name, None)
-                if self._moving_since.get(name) is None:
-                    self._moving_since[name] = view.t
             else:
-                since = self._still_since.setdefault(name, view.t)
-                if self._moving_since.get(name) is not None and view.t - since >= STILL_FOR:
-                    self._moving_since[name] = None
-                    self.stops.append((view.t, name, np.array(arm.end[:2])))
+                self._still_since.setdefault(name, view.t)
 
     def moving(self, arm: str) -> bool:
         """Whether ``arm`` is seen to move now."""
@@ -91,14 +79,6 @@ class ArmWatch:
         if self.any_moving or not self._still_since:
             return 0.0
         return t - max(self._still_since.values())
-
-    def stops_near(self, place: FloatArray, since: float, radius: float) -> int:
-        """How many times since ``since`` an arm stopped within ``radius`` of ``place``."""
-        return sum(
-            1
-            for t, _, end in self.stops
-            if t >= since and float(np.linalg.norm(end - place[:2])) <= radius
-        )
 
     def heads_for(self, arm: str, place: FloatArray) -> bool:
         """Whether ``arm`` is moving at ``place``, or has been closing in on it."""
