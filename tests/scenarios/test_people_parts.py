@@ -37,7 +37,7 @@ from cobench.scenarios.people.person import POINT_HEIGHT, Person
 from cobench.scenarios.people.remote import RemotePerson
 from cobench.scenarios.people.student import LearnerModel, Student
 from cobench.scenarios.people.traits import SHORTEST_REACH
-from cobench.scenarios.people.watching import CLOSING, NEAR, ArmWatch
+from cobench.scenarios.people.watching import BUMP_MEMORY, CLOSING, NEAR, ArmWatch
 from cobench.scene import layout
 from cobench.tasks import TaskTree, load_task
 
@@ -301,6 +301,24 @@ def test_an_arm_at_a_place_heads_for_it_only_while_it_moves() -> None:
     assert watched(arrived).heads_for("right_arm", BLUE)
     settled = arrived + still("right_arm", NEAR_BLUE, 1.0, 0.6)
     assert not watched(settled).heads_for("right_arm", BLUE)
+
+
+def test_an_arm_the_person_bumped_is_not_read_as_the_robot_acting_for_a_while() -> None:
+    watch = ArmWatch()
+    tablet = tablet_of()
+    shoved = glide("right_arm", NEAR_BLUE, RESTS["right_arm"], 0.0, 1.0)
+    for t, sight in shoved[:10]:  # the hand right at the arm, which moves off towards rest
+        watch.see(view(t, tablet, {"right_arm": sight}, hand=NEAR_BLUE))
+    for t, sight in shoved[10:]:  # the hand gone back; the arm still moving
+        watch.see(view(t, tablet, {"right_arm": sight}))
+    home = np.asarray(RESTS["right_arm"])
+    assert watch.heads_for("right_arm", home), "seen moving home"
+    assert watch.bumped(0.9) == {"right_arm"}
+    assert watch.heading({"rest": home}, exclude=watch.bumped(0.9)) is None
+    assert watch.heading({"rest": home}) == "rest"
+    last_bump = shoved[9][0]
+    assert watch.bumped(last_bump + BUMP_MEMORY - 0.01) == {"right_arm"}
+    assert watch.bumped(last_bump + BUMP_MEMORY + 0.01) == set(), "forgotten after a while"
 
 
 def test_quiet_for_counts_from_when_the_last_arm_stopped() -> None:

@@ -91,7 +91,7 @@ class Instructor(Person):
         self.state = "gesturing"
 
     def _on_gesturing(self, view: PersonView, step: str) -> None:
-        heading = self.watch.heading(self._places(view), exclude=self.watch.bumped(view))
+        heading = self.watch.heading(self._places(view), exclude=self.watch.bumped(view.t))
         if heading == step or view.tablet.status(step) == "active":
             self.report("seen_taken", step)
             self.rest(view)
@@ -104,7 +104,7 @@ class Instructor(Person):
             self._gesture(view, step)
 
     def _on_taken(self, view: PersonView, step: str) -> None:
-        heading = self.watch.heading(self._places(view), exclude=self.watch.bumped(view))
+        heading = self.watch.heading(self._places(view), exclude=self.watch.bumped(view.t))
         under_way = view.tablet.status(step) == "active"
         if heading is not None and heading != step and not under_way:
             self.report("correct", step, wrong=heading)

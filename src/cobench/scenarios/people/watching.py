@@ -34,6 +34,9 @@ TOUCHING = 0.12
 """An arm with a link this close (m, table plane) to the person's own hand may be moving
 because the hand bumped it: a person does not read that as the robot acting."""
 
+BUMP_MEMORY = 2.0
+"""Seconds after a bump during which the person still puts an arm's motion down to it."""
+
 
 class ArmWatch:
     """What a person has seen the arms do lately."""
@@ -42,10 +45,13 @@ class ArmWatch:
         self._ends: dict[str, deque[tuple[float, FloatArray]]] = {}
         self._still_since: dict[str, float] = {}
         self._speeds: dict[str, float] = {}
+        self._bumped: dict[str, float] = {}
 
     def see(self, view: PersonView) -> None:
         """Take in one view."""
         for name, arm in view.arms.items():
+            if float(np.linalg.norm(arm.links[:, :2] - view.hand[:2], axis=1).min()) < TOUCHING:
+                self._bumped[name] = view.t
             trail = self._ends.setdefault(name, deque())
             trail.append((view.t, np.array(arm.end[:2])))
             while trail and view.t - trail[0][0] > MEMORY:
@@ -61,14 +67,10 @@ class ArmWatch:
         """Whether ``arm`` is seen to move now."""
         return self._speeds.get(arm, 0.0) > MOVING_SPEED
 
-    @staticmethod
-    def bumped(view: PersonView) -> set[str]:
-        """The arms the person's hand is touching or about to."""
-        return {
-            name
-            for name, arm in view.arms.items()
-            if float(np.linalg.norm(arm.links[:, :2] - view.hand[:2], axis=1).min()) < TOUCHING
-        }
+    def bumped(self, t: float) -> set[str]:
+        """The arms the person's hand touched (or came close to) in the last
+        ``BUMP_MEMORY`` seconds, as of ``t``."""
+        return {name for name, at in self._bumped.items() if t - at <= BUMP_MEMORY}
 
     @property
     def any_moving(self) -> bool:
