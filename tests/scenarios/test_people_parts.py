@@ -308,7 +308,7 @@ def test_an_arm_the_person_bumped_is_not_read_as_the_robot_acting_for_a_while() 
     tablet = tablet_of()
     shoved = glide("right_arm", NEAR_BLUE, RESTS["right_arm"], 0.0, 1.0)
     for t, sight in shoved[:10]:  # the hand right at the arm, which moves off towards rest
-        watch.see(view(t, tablet, {"right_arm": sight}, hand=NEAR_BLUE))
+        watch.see(view(t, tablet, {"right_arm": sight}, hand=sight.end))
     for t, sight in shoved[10:]:  # the hand gone back; the arm still moving
         watch.see(view(t, tablet, {"right_arm": sight}))
     home = np.asarray(RESTS["right_arm"])
