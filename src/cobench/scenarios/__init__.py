@@ -1,8 +1,9 @@
 """The scenario suite: the paper's figures as episodes on the simulated workbench.
 
 ``run_scenario(ScenarioConfig("fig5", seed=3))`` plays one episode: the simulated workbench,
-the task tree manager on an in-process bus, a reactive scripted human, and the robot's
-cooperative executive with the planner in the scenario's mode. It returns a
+the task tree manager on an in-process bus, a simulated person who sees only what a person
+at the table sees, and the robot's cooperative executive with the planner in the scenario's
+mode. It returns a
 :class:`ScenarioResult` whose ``to_dict()`` is what ``cobench run fig5 --seed 3 --json``
 prints.
 

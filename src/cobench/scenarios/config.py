@@ -1,8 +1,8 @@
 """What one scenario episode is asked to do, and what it reports (the contract of
 :func:`cobench.scenarios.run_scenario`).
 
-A scenario is one of the paper's figures played on the simulated workbench with a scripted,
-reactive human: ``fig4`` (the robot as a student), ``fig5`` (peers), ``fig6`` (the robot as
+A scenario is one of the paper's figures played on the simulated workbench with a simulated
+person: ``fig4`` (the robot as a student), ``fig5`` (peers), ``fig6`` (the robot as
 an instructor). An episode is a scenario with a seed, a :class:`Policy` (the paper's planner
 or a baseline) and a :class:`Variation` (how this human and this table differ from the
 nominal ones), so experiments can run the same randomized episodes under each policy.

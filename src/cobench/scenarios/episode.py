@@ -2,9 +2,9 @@
 
 Everything runs in this process and in simulated time, so an episode is deterministic: the
 workbench (MuJoCo), the task tree manager (its SQLite file in a temporary folder) on an
-in-process bus with a client for each agent, the scripted human, the human's social force
-estimated from hand samples at the Kinect's 30 Hz, and the robot's cooperative executive
-deciding at 20 Hz and controlling both arms at 100 Hz.
+in-process bus with a client for each agent, the simulated person, the human's social force
+estimated from the hand samples (below), and the robot's cooperative executive deciding at
+20 Hz and controlling both arms at 100 Hz.
 
 The robot's hand samples come from a :mod:`~cobench.scenarios.hand_sensing` sensor, as the
 config's ``hand`` says: the hand tracker on the virtual Kinect's rendered point clouds (its

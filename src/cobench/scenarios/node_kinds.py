@@ -34,7 +34,7 @@ class EpisodeOptions:
 
 @dataclass(frozen=True, slots=True)
 class SimNodeOptions:
-    """The ``sim`` node: the workbench and the scripted human of an episode; the clock.
+    """The ``sim`` node: the workbench and the simulated person of an episode; the clock.
 
     Attributes:
         episode: what it plays.

@@ -5,7 +5,7 @@ it (:class:`~cobench.runtime.tasktree.client.TaskTreeClient`,
 :class:`~cobench.runtime.tasktree.patient.PatientTaskTree`) send that request in their own way
 and answer with the tree's new version. :class:`TaskTreeOps` turns ``apply`` into the named
 methods of the local ``cobench.tasks.TaskTree``, so code written against it (the executive,
-the scripted human) runs on a client unchanged.
+the simulated person) runs on a client unchanged.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ Four nodes on a Zenoh bus, each a ``cobench node`` process under the launcher's 
   at every ``/clock`` tick (not for the random baseline, which decides on no force);
 - ``executive``: the robot's cooperative executive (:func:`robot_executive`), driving the
   simulator's arms through the lockstep call (:mod:`cobench.runtime.distributed.lockstep`);
-- ``sim``: the workbench (MuJoCo), the scripted human and the episode's bookkeeping. It is
+- ``sim``: the workbench (MuJoCo), the simulated person and the episode's bookkeeping. It is
   the clock: each tick it publishes ``/clock``, then the hand sample (``/hand/position``),
   then steps the executive; the task tree it reaches over the bus like everyone else.
 

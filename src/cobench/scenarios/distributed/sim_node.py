@@ -1,4 +1,4 @@
-"""The simulator node (``cobench node sim``): the workbench, the scripted human and the
+"""The simulator node (``cobench node sim``): the workbench, the simulated person and the
 episode's bookkeeping; the clock of a distributed run. It plays the one episode loop
 (:meth:`~cobench.scenarios.episode.Episode.run`), publishing ``/clock`` and the hand."""
 
