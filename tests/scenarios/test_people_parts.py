@@ -667,3 +667,20 @@ def test_the_student_learns_nothing_from_motion_that_does_not_show_the_lesson(
 def test_a_bad_learner_model_is_refused(watch: float, p: float) -> None:
     with pytest.raises(ValueError, match="LearnerModel"):
         LearnerModel(watch, p)
+
+
+def test_the_instructor_shows_the_push_as_the_block_and_where_it_goes() -> None:
+    tree = load_task("construction")
+    tree.claim("join_bases", "robot")
+    tree.start("locate_blue", "robot")
+    tree.complete("locate_blue", "robot")
+    instructor = Instructor(TRAITS, rng(0), order=("locate_blue", "push_blue"))
+    acts = play(instructor, still("right_arm", RESTS["right_arm"], 0.0, 2.0), tablet_of(tree))
+    _, motion = first_hand(acts)
+    assert isinstance(motion, HandMotion)
+    gestures = [step for step in motion.steps if step["action"] == "gesture"]
+    blue, green = np.asarray(BLUE), np.asarray(BLOCKS["green_block"])
+    assert len(gestures) == 2, "this one, then to there"
+    np.testing.assert_allclose(gestures[0]["target"][:2], blue[:2])
+    beside_green = (green[0] + 2 * layout.BASE_HALF[0], green[1])
+    np.testing.assert_allclose(gestures[1]["target"][:2], beside_green)

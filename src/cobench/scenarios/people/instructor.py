@@ -12,7 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from cobench.scenarios.people.knowledge import arm_homes, draw_valid_order, step_place
+from cobench.scenarios.people.knowledge import (
+    arm_homes,
+    draw_valid_order,
+    step_destination,
+    step_place,
+)
 from cobench.scenarios.people.person import GESTURE_SECONDS, Person
 from cobench.scenarios.people.traits import MotorTraits
 from cobench.scenarios.people.view import PersonView
@@ -87,7 +92,13 @@ class Instructor(Person):
     def _gesture(self, view: PersonView, step: str) -> None:
         place = step_place(view, step, self._homes)
         self.report("gesture", step, target=[round(float(v), 4) for v in place[:2]])
-        self.gesture_at(view, place, f"gesture at {step}", seconds=GESTURE_SECONDS)
+        self.gesture_at(
+            view,
+            place,
+            f"gesture at {step}",
+            seconds=GESTURE_SECONDS,
+            then=step_destination(view, step),
+        )
         self.state = "gesturing"
 
     def _on_gesturing(self, view: PersonView, step: str) -> None:

@@ -57,6 +57,12 @@ def step_place(view: PersonView, step: str, homes: Mapping[str, FloatArray]) -> 
     return np.asarray(view.block(STEP_BLOCKS[step])[:2], dtype=np.float64)
 
 
+def step_destination(view: PersonView, step: str) -> FloatArray | None:
+    """Where a step takes its block, when that is somewhere else than the block: the spot
+    beside the green base for the push (a person shows "this one, to there")."""
+    return join_site(view) if step == "push_blue" else None
+
+
 def world_state(view: PersonView) -> predicates.WorldState:
     """The view as the world predicates read it (what the person can judge by eye)."""
     return predicates.WorldState(

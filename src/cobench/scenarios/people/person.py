@@ -131,25 +131,33 @@ class Person:
         return via if layout.within_hand_bounds(tuple(via)) is None else None
 
     def gesture_at(
-        self, view: PersonView, place: FloatArray, label: str, seconds: float = GESTURE_SECONDS
+        self,
+        view: PersonView,
+        place: FloatArray,
+        label: str,
+        seconds: float = GESTURE_SECONDS,
+        then: FloatArray | None = None,
     ) -> None:
-        """Reach towards ``place`` (table plane) and gesture at it: "there!"."""
+        """Reach towards ``place`` (table plane) and gesture at it: "there!"; with ``then``,
+        gesture on from there to ``then`` ("that, to there"), for the last 40 % of the time."""
         here = view.hand
         via = self._via(here, [*place[:2], POINT_HEIGHT])
         direction = place[:2] - (here[:2] if via is None else via[:2])
         unit = direction / max(float(np.linalg.norm(direction)), 1e-6)
         near = [*(place[:2] - unit * GESTURE_AMPLITUDE), POINT_HEIGHT]
-        self.move(
-            [
-                *self.reach_steps(here, near),
-                {
-                    "action": "gesture",
-                    "target": [*map(float, place[:2]), POINT_HEIGHT],
-                    "duration": seconds,
-                },
-            ],
-            label,
-        )
+        first = seconds if then is None else 0.6 * seconds
+        steps = [
+            *self.reach_steps(here, near),
+            {
+                "action": "gesture",
+                "target": [*map(float, place[:2]), POINT_HEIGHT],
+                "duration": first,
+            },
+        ]
+        if then is not None:
+            target = [*map(float, then[:2]), POINT_HEIGHT]
+            steps.append({"action": "gesture", "target": target, "duration": seconds - first})
+        self.move(steps, label)
 
     def hover_over(self, view: PersonView, block: str, label: str) -> None:
         """Reach for ``block`` and keep the hand just above it."""
