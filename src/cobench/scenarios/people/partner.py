@@ -162,7 +162,7 @@ class Partner(Person):
                 self._give_up(view)
             else:
                 self._pushes += 1
-                self.move(_push_strokes(view), "push blue")
+                self.move(push_strokes(view), "push blue")
         elif view.holding != "red_block":
             if predicates.red_on_top(world):
                 self._finish(view)
@@ -191,7 +191,7 @@ class Partner(Person):
         pass
 
 
-def _push_strokes(view: PersonView) -> list[dict[str, object]]:
+def push_strokes(view: PersonView) -> list[dict[str, object]]:
     """A sideways push to line blue up with green when it is off the line (a diagonal push
     makes a cube slew), then a push along the line until blue touches green."""
     blue, green = view.block("blue_block"), view.block("green_block")

@@ -18,7 +18,7 @@ import numpy as np
 
 from cobench.scenarios.people.actions import HUMAN, TabletOp
 from cobench.scenarios.people.knowledge import ROLE_BLOCKS
-from cobench.scenarios.people.partner import _push_strokes
+from cobench.scenarios.people.partner import push_strokes
 from cobench.scenarios.people.person import Person
 from cobench.scenarios.people.traits import MotorTraits
 from cobench.scenarios.people.view import PersonView
@@ -105,7 +105,7 @@ class RoleSeeker(Person):
             self.tap(TabletOp.CLAIM, self.role)
         elif owner == HUMAN:
             if self.role == "join_bases":
-                self.move(_push_strokes(view), "push blue")
+                self.move(push_strokes(view), "push blue")
             else:
                 self.move([{"action": "pick", "block": "red_block", "duration": 2.0}], "pick red")
             self.state = "working"

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cobench.scenarios.people.knowledge import STEP_BLOCKS, arm_homes, bases_top, step_place
-from cobench.scenarios.people.partner import _push_strokes
+from cobench.scenarios.people.partner import push_strokes
 from cobench.scenarios.people.person import Person
 from cobench.scenarios.people.traits import MotorTraits
 from cobench.scenarios.people.view import PersonView
@@ -149,7 +149,7 @@ class Student(Person):
             top = 2 * layout.BASE_HALF[2] + TOUCH
             self.move(self.reach_steps(view.hand, [blue[0], blue[1], top]), "touch blue")
         elif lesson == "push_blue":
-            self.move(_push_strokes(view), "push blue")
+            self.move(push_strokes(view), "push blue")
         elif lesson in ("pickup_red", "place_red"):
             self._picked_from = np.array(view.block("red_block"))
             red = self._picked_from
