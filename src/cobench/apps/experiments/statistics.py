@@ -25,9 +25,16 @@ from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
-from scipy import stats  # type: ignore[import-untyped]  # scipy ships no type hints
 
 from cobench.validation import is_finite_real
+
+
+def _stats() -> Any:
+    """``scipy.stats``, imported on first use: it takes about a second, which every ``cobench``
+    command would otherwise pay at start (the CLI's parser imports this module)."""
+    from scipy import stats  # type: ignore[import-untyped]  # scipy ships no type hints
+
+    return stats
 
 Value = float | bool | None
 """One episode's value of one metric: a number, a bool (0/1) or ``None`` (not measured)."""
@@ -188,7 +195,7 @@ def _bootstrap(
     if sample.size == 1 or bool(np.all(sample == sample[0])):
         return mean, mean, mean, IntervalMethod.POINT
     options: dict[str, Any] = {"confidence_level": level, "vectorized": True, "axis": -1}
-    percentile = stats.bootstrap(
+    percentile = _stats().bootstrap(
         (sample,), np.mean, n_resamples=resamples, method="percentile", rng=rng, **options
     )
     low, high = percentile.confidence_interval
@@ -198,7 +205,7 @@ def _bootstrap(
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         try:
-            bca = stats.bootstrap(
+            bca = _stats().bootstrap(
                 (sample,),
                 np.mean,
                 n_resamples=0,
@@ -272,7 +279,7 @@ def paired_effect(
     if np.all(differences == 0.0):
         statistic, p_value = 0.0, 1.0
     else:
-        test = stats.wilcoxon(differences, zero_method="wilcox", alternative="two-sided")
+        test = _stats().wilcoxon(differences, zero_method="wilcox", alternative="two-sided")
         statistic, p_value = float(test.statistic), float(test.pvalue)
     return PairedEffect(
         n=int(differences.size),
