@@ -86,6 +86,25 @@ def test_the_view_carries_the_time_the_busy_hand_and_the_tablet(bench: Workbench
     assert busy.tablet.status("place_top") == "claimed"
 
 
+def test_the_tablet_shows_every_change_of_the_tree_and_of_a_snapshot_passed_again(
+    bench: Workbench,
+) -> None:
+    sight = PersonSight(bench)
+    tree = load_task("construction")
+    first = tree.snapshot()
+    assert sight.view(0.0, first, hand_busy=False).tablet.owner("pickup_red") is None
+    tree.claim("place_top", "robot")
+    assert sight.view(0.1, tree.snapshot(), hand_busy=False).tablet.owner("pickup_red") == "robot"
+    assert sight.view(0.2, first, hand_busy=False).tablet.owner("pickup_red") is None
+    # the very snapshot shown before, changed in place by its caller, is read anew
+    first["root"]["children"][0]["owner"] = "human"
+    role = first["root"]["children"][0]["id"]
+    assert sight.view(0.3, first, hand_busy=False).tablet.owner(role) == "human"
+    assert sight.view(0.4, tree.snapshot(), hand_busy=False).tablet == Tablet.from_snapshot(
+        tree.snapshot()
+    )
+
+
 def test_arms_at_rest_are_seen_still_with_their_grippers(bench: Workbench) -> None:
     view = look(PersonSight(bench))
     for name, arm in view.arms.items():

@@ -9,6 +9,7 @@ or skills can reach a person: only what MuJoCo shows of the bodies and what the 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from typing import Any
 
@@ -35,6 +36,8 @@ class PersonSight:
         }
         self._link_rows = {arm: np.array(links) for arm, links in self._links.items()}
         self._velocity = np.zeros(6)
+        self._shown: tuple[Mapping[str, Any], Tablet] | None = None
+        """The last snapshot the tablet was built from (a private copy) and that tablet."""
 
     def view(self, t: float, snapshot: Mapping[str, Any], *, hand_busy: bool) -> PersonView:
         """The view at ``t`` with the tablet showing ``snapshot``."""
@@ -50,8 +53,20 @@ class PersonSight:
             hand=bench.hand_position(),
             holding=bench.held().get("hand"),
             hand_busy=hand_busy,
-            tablet=Tablet.from_snapshot(snapshot),
+            tablet=self._tablet(snapshot),
         )
+
+    def _tablet(self, snapshot: Mapping[str, Any]) -> Tablet:
+        """The tablet showing ``snapshot``: the last one again while the tree is unchanged
+        (a person looks far more often than the tree changes). It is compared with a private
+        copy of the snapshot it was built from, so a caller that changes a snapshot it passed
+        before cannot make it stale."""
+        shown = self._shown
+        if shown is not None and shown[0] == snapshot:
+            return shown[1]
+        tablet = Tablet.from_snapshot(snapshot)
+        self._shown = (copy.deepcopy(snapshot), tablet)
+        return tablet
 
     def _arm(self, arm: str) -> ArmSight:
         mujoco, model, data = self.bench.mujoco, self.bench.model, self.bench.data
