@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from cobench.robot.youbot import YOUBOT_ARM, ArmSpec
 
 FloatArray = NDArray[np.float64]
+Time = TypeVar("Time", float, FloatArray)
 
 PEAK_SPEED_RATIO = 1.875
 """Peak over mean speed of a minimum-jerk profile (15/8)."""
@@ -59,11 +60,20 @@ class CommandState:
         """Position and velocity of the trajectory at time ``t``."""
         if self.duration <= 0 or t >= self.t0 + self.duration:
             return self.target, np.zeros_like(self.target)
+        s, ds = self.profile(t)
+        delta = self.target - self.start
+        return self.start + s * delta, ds * delta
+
+    def profile(self, t: Time) -> tuple[Time, Time]:
+        """While the trajectory plays (``t0 <= t < t0 + duration``): the fraction ``s`` of the
+        way from start to target at time ``t`` and its rate ``ds`` (1/s), of the minimum-jerk
+        profile. The position is then ``start + s * (target - start)`` and the velocity
+        ``ds * (target - start)``. ``t`` may be an array of times: each element then takes
+        the very operations a float would."""
         tau = (t - self.t0) / self.duration
         s = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau)
         ds = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau) / self.duration
-        delta = self.target - self.start
-        return self.start + s * delta, ds * delta
+        return s, ds
 
     def setpoint(self, t: float) -> FloatArray:
         """Where the trajectory wants the joints at time ``t``."""

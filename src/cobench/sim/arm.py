@@ -10,6 +10,7 @@ track it at every physics step, with velocity feed-forward.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -41,6 +42,11 @@ FINGER_SETTLED_SPEED = 0.002
 SETTLED_SPEED = 0.02
 """rad/s: below this on every joint, after its trajectory ended, the arm counts as still."""
 
+PLANNED_STEPS = 100
+"""Physics steps (0.2 s at 2 ms) of a playing trajectory whose actuator values are computed
+together: numpy takes not much longer for a hundred rows than for one, and a trajectory is
+seldom cut short by a new command before they are used."""
+
 
 def _span(indices: NDArray[np.int_]) -> slice | NDArray[np.int_]:
     """``indices`` as a slice if they are consecutive (a slice reads faster), else as they are."""
@@ -48,6 +54,22 @@ def _span(indices: NDArray[np.int_]) -> slice | NDArray[np.int_]:
     if np.array_equal(indices, np.arange(first, first + len(indices))):
         return slice(first, first + len(indices))
     return indices
+
+
+@dataclass(slots=True)
+class _Plan:
+    """The joint actuators' values at the coming physics steps of one trajectory.
+
+    They are a function of the time and of the trajectory alone (the actuators' lead and
+    range are fixed), so they hold for as long as the command is the same object with the
+    same ``key`` (``_key``): its start time, duration, start and target as they were, and
+    how they were stored.
+    """
+
+    command: CommandState
+    key: tuple[Any, ...]
+    rows: dict[float, FloatArray]
+    """Time (s) of each planned step → the joint actuators' values then."""
 
 
 class SimArmController:
@@ -93,6 +115,10 @@ class SimArmController:
         write): its target and gripper target then, and the actuators' values it left."""
         self._held_at: tuple[bytes, float] = (b"", 0.0)
         self._held_ctrl = b""
+        self._options_of: Any = None
+        self._options_view: Any = None
+        self._plan: _Plan | None = None
+        """The actuator values of the trajectory playing, for its next physics steps."""
         self.reset(np.asarray(layout.REST_POSE, dtype=np.float64))
 
     # -- ArmController ------------------------------------------------------------------
@@ -103,7 +129,7 @@ class SimArmController:
 
     def gripper(self) -> float:
         """Measured opening of each finger (m), the mean of the two."""
-        left, right = self.bench.data.qpos[self._finger_qpos]
+        left, right = self.bench.data.qpos[self._finger_qpos].tolist()
         return float(left + right) / 2
 
     def command_joints(self, q: Any, duration: float) -> None:
@@ -177,23 +203,92 @@ class SimArmController:
         """Write the trajectory's setpoint at time ``t`` to the actuators (every step; an arm
         holding still whose actuators already have its setpoints is left as it is)."""
         command = self.command
-        data = self.bench.data
+        ctrl = self.bench.data.ctrl
         if self._holding is command and not command.is_commanded(t):
             # Holding still as at the last write, whose values the actuators still have:
             # writing again would write the very same numbers.
             held = (command.target.tobytes(), command.gripper_target)
-            if held == self._held_at and data.ctrl[self._ctrl_span].tobytes() == self._held_ctrl:
+            if held == self._held_at and ctrl[self._ctrl_span].tobytes() == self._held_ctrl:
                 return
-        position, velocity = command.reference(t)
-        data.ctrl[self._ctrl] = (position + self._lead * velocity).clip(
-            self._ctrl_low, self._ctrl_high
-        )
+        timestep = float(self._options().timestep)
+        ctrl[self._ctrl] = self._joint_values(command, t, timestep)
         # Fingers travel at the gripper's real speed, like the youBot's driver moves them.
-        command.advance_fingers(self.arm.finger_velocity * float(self.bench.model.opt.timestep))
-        data.ctrl[self._finger_ctrl] = command.finger_setpoint
+        command.advance_fingers(self.arm.finger_velocity * timestep)
+        ctrl[self._finger_ctrl] = command.finger_setpoint
         if command.is_commanded(t):
             self._holding = None
         else:  # the trajectory's end and the fingers' target: the same at every later step
             self._holding = command
             self._held_at = (command.target.tobytes(), command.gripper_target)
-            self._held_ctrl = data.ctrl[self._ctrl_span].tobytes()
+            self._held_ctrl = ctrl[self._ctrl_span].tobytes()
+
+    def _options(self) -> Any:
+        """The model's physics options (``model.opt``): a live view of the model's, kept as
+        long as the bench has that model (asking ``model.opt`` makes a new view each time)."""
+        model = self.bench.model
+        if self._options_of is not model:
+            self._options_of, self._options_view = model, model.opt
+        return self._options_view
+
+    def _joint_values(self, command: CommandState, t: float, timestep: float) -> FloatArray:
+        """The joint actuators' values at time ``t``: the trajectory's setpoint with velocity
+        feed-forward, within the actuators' range. While a trajectory plays they come from
+        the plan, made here for this step and the next ``PLANNED_STEPS - 1`` (at ``t`` plus
+        whole steps: where the next calls will be) when it has no row for ``t``."""
+        plan = self._plan
+        if plan is not None and plan.command is command:
+            row = plan.rows.get(t)
+            if row is not None and plan.key == _key(command):
+                return row
+        end = command.t0 + command.duration
+        key = _key(command)
+        if command.duration <= 0 or t >= end or not _plannable(key):
+            position, velocity = command.reference(t)
+            values: FloatArray = (position + self._lead * velocity).clip(
+                self._ctrl_low, self._ctrl_high
+            )
+            return values
+        times = [t]
+        for _ in range(PLANNED_STEPS - 1):
+            later = times[-1] + timestep
+            if not later < end:
+                break
+            times.append(later)
+        # The very operations of CommandState.reference, one row per time: each element
+        # takes the same IEEE steps, so each row is bit for bit what reference(t) gives.
+        s, ds = command.profile(np.array(times)[:, np.newaxis])
+        delta = command.target - command.start
+        position, velocity = command.start + s * delta, ds * delta
+        values = (position + self._lead * velocity).clip(self._ctrl_low, self._ctrl_high)
+        rows = dict(zip(times, values, strict=True))
+        rows.pop(0.0, None)  # equal to -0.0, which may give another sign of zero
+        self._plan = _Plan(command, key, rows)
+        first: FloatArray = values[0]
+        return first
+
+
+def _key(command: CommandState) -> tuple[Any, ...]:
+    """What a trajectory's actuator values depend on besides the time: its start time,
+    duration, start and target, and how they are stored."""
+    start, target = command.start, command.target
+    return (
+        command.t0,
+        command.duration,
+        start.tobytes(),
+        target.tobytes(),
+        type(command.t0),
+        type(command.duration),
+        start.dtype,
+        target.dtype,
+        start.ndim,
+        target.ndim,
+    )
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _plannable(key: tuple[Any, ...]) -> bool:
+    """Whether a plan computes what ``CommandState.reference`` would: for a trajectory of
+    floats and joint vectors of float64 (a float32 target, say, computes in float32)."""
+    return key[4:] == (float, float, _FLOAT64, _FLOAT64, 1, 1)

@@ -75,6 +75,7 @@ class ProximitySensor:
             )
         self._velocity = np.zeros(6)
         self._linear = self._velocity[3:]
+        self._body_type = int(body)  # an int passes to MuJoCo faster than the enum
 
     def measure(self, arm: str) -> ArmProximity:
         """Separation and speed of ``arm`` now."""
@@ -86,10 +87,11 @@ class ProximitySensor:
                 for g in self._geoms[arm]
             ]
         )
-        velocity, linear, body_type = self._velocity, self._linear, mujoco.mjtObj.mjOBJ_BODY
+        velocity, linear, body_type = self._velocity, self._linear, self._body_type
+        object_velocity = mujoco.mj_objectVelocity
         speed = 0.0
         for body in self._ends[arm]:
-            mujoco.mj_objectVelocity(model, data, body_type, body, velocity, 0)
+            object_velocity(model, data, body_type, body, velocity, 0)
             # the Euclidean norm as numpy.linalg.norm computes it: sqrt of the dot product
             speed = max(speed, math.sqrt(float(linear.dot(linear))))
         return ArmProximity(separation, speed, self.bench.arm(arm).is_commanded())

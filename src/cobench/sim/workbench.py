@@ -7,6 +7,8 @@ trajectories. Time advances only through ``step(dt)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -77,18 +79,22 @@ class Workbench:
 
     def step(self, dt: float = layout.TIMESTEP) -> None:
         """Advance the simulation by ``dt`` s (a whole number of physics steps, at least one)."""
-        if not (np.isfinite(dt) and dt > 0):
+        if not _positive_seconds(dt):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         model, data, mujoco = self.model, self.data, self.mujoco
         steps = max(1, round(dt / model.opt.timestep))
         arms = self._arm_list
         mj_step = mujoco.mj_step
+        # Weld assist acts only on an arm that holds a block or closes its gripper, and
+        # nothing in these steps but weld assist changes what the arms hold or command:
+        # with no such arm now, it would do nothing at any of them.
+        watch_grasps = self.weld_assist and self._grasps_to_watch()
         for _ in range(steps):
             t = float(data.time)
             for arm in arms:
                 arm.apply_control(t)
             mj_step(model, data)
-            if self.weld_assist:
+            if watch_grasps:
                 self._update_grasps()
         # mj_step leaves positions (xpos, site_xpos, cameras) as they were before its last
         # integration: bring them up to the new state, so every reader sees the present.
@@ -140,9 +146,10 @@ class Workbench:
     def set_hand(self, position: ArrayLike) -> None:
         """Move the human's hand (a mocap body) to ``position`` (world, m)."""
         p = np.asarray(position, dtype=np.float64)
-        if p.shape != (3,) or not np.all(np.isfinite(p)):
+        values = p.tolist() if p.shape == (3,) else []
+        if not (values and all(map(math.isfinite, values))):
             raise ValueError(f"hand position must be a finite (x, y, z), got {position!r}")
-        problem = layout.within_hand_bounds(tuple(p.tolist()))
+        problem = layout.within_hand_bounds(tuple(values))
         if problem is not None:
             raise ValueError(f"hand position {p.tolist()} is outside the workspace: {problem}")
         self.data.mocap_pos[self._hand_mocap] = p
@@ -251,6 +258,15 @@ class Workbench:
         self.model.eq_data[eq, 6:10] = rel_quat
         self.model.eq_data[eq, 10] = 1.0
 
+    def _grasps_to_watch(self) -> bool:
+        """Whether weld assist has anything to watch: an arm holding a block (it may open)
+        or closing its gripper (it may touch one)."""
+        held = self._held
+        for name, arm in self._arms.items():
+            if name in held or not arm.command.gripper_target >= arm.arm.finger_max - 1e-4:
+                return True
+        return False
+
     def _update_grasps(self) -> None:
         """Weld assist: hold a block a closing gripper touches with both fingers; let go when
         the gripper opens."""
@@ -268,18 +284,26 @@ class Workbench:
                 self.grasp(name, block)
 
     def _touched_by_both_fingers(self, arm: str) -> str | None:
+        """The first block (in ``layout.BLOCK_NAMES`` order) that no one holds and that is in
+        contact with both fingers of ``arm``, if any."""
         ncon = int(self.data.ncon)
         if ncon == 0:
             return None
-        bodies = self.model.geom_bodyid[self.data.contact.geom[:ncon]]  # (ncon, 2)
+        pairs = self.model.geom_bodyid[self.data.contact.geom[:ncon]].tolist()  # body pairs
         left, right = self._finger_bodies[arm]
+        touching: dict[int, set[int]] = {left: set(), right: set()}  # finger → bodies
+        for a, b in pairs:
+            if a in touching:
+                touching[a].add(b)
+            if b in touching:
+                touching[b].add(a)
+        if not (touching[left] and touching[right]):
+            return None
         held = set(self._held.values())
         for block, body in self._block_body.items():
             if block in held:  # another holder has it: no weld tug-of-war
                 continue
-            touching = (bodies == body).any(axis=1)
-            others = bodies[touching]
-            if (others == left).any() and (others == right).any():
+            if body in touching[left] and body in touching[right]:
                 return block
         return None
 
@@ -288,3 +312,11 @@ class Workbench:
         for camera in self._cameras.values():
             camera.close()
         self._cameras.clear()
+
+
+def _positive_seconds(dt: float) -> bool:
+    """Whether ``dt`` is a finite number above 0 (``numpy.isfinite`` takes numpy's numbers
+    too; for a plain float ``math.isfinite`` gives its answer faster)."""
+    if type(dt) is float:
+        return math.isfinite(dt) and dt > 0
+    return bool(np.isfinite(dt) and dt > 0)
