@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
@@ -104,6 +104,11 @@ class Observation:
             read from ``force`` (an oracle that is told the person's intent, a baseline that
             makes its own cue): every position of a listed node scores that value, every
             position of an unlisted one 0. ``None`` (default): read ``force``.
+        view: ``snapshot`` as :func:`~cobench.planning.taskview.read_task_view` read it, for
+            a caller that has read it already (the executive, once per decision), so it is
+            not read twice; it must be the view of this very snapshot (its task and version
+            are checked). ``None`` (default): the snapshot is read here. Not kept: the
+            observation's ``tree`` is the view either way.
     """
 
     t: float
@@ -117,6 +122,7 @@ class Observation:
     preferred_order: Sequence[str] | None = None
     seed: int = 0
     told: Mapping[str, float] | None = None
+    view: InitVar[TaskView | None] = None
     tree: TaskView = field(init=False, repr=False)
     """The snapshot, checked and indexed."""
     positions: Mapping[str, FloatArray] = field(init=False, repr=False)
@@ -124,7 +130,7 @@ class Observation:
     lessons: tuple[str, ...] = field(init=False, repr=False)
     """``preferred_order`` resolved: skill node ids in teaching order."""
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, view: TaskView | None) -> None:
         if not _is_real(self.t):
             raise ObservationError(f"t must be a finite number of seconds, got {self.t!r}")
         object.__setattr__(self, "t", float(self.t))
@@ -138,13 +144,30 @@ class Observation:
         if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
             raise ObservationError(f"seed must be an int >= 0, got {seed!r}")
         object.__setattr__(self, "seed", int(seed))
-        tree = read_task_view(self.snapshot)
+        tree = read_task_view(self.snapshot) if view is None else self._given_view(view)
         object.__setattr__(self, "tree", tree)
         object.__setattr__(self, "positions", self._read_keyframes(tree))
         self._check_role(tree)
         object.__setattr__(self, "lessons", self._read_order(tree))
         if self.told is not None:
             object.__setattr__(self, "told", self._read_told(tree))
+
+    def _given_view(self, view: object) -> TaskView:
+        """``view``, checked to be a task view of ``snapshot`` (same task, same version)."""
+        if not isinstance(view, TaskView):
+            raise ObservationError(
+                f"view must be a TaskView (read_task_view(snapshot)), got {type(view).__name__}"
+            )
+        snapshot = self.snapshot
+        if not isinstance(snapshot, Mapping) or "version" not in snapshot or "task" not in snapshot:
+            return read_task_view(snapshot)  # raises saying what is wrong with the snapshot
+        if view.task != snapshot["task"] or view.version != snapshot["version"]:
+            raise ObservationError(
+                f"view is of task {view.task!r} at version {view.version}, but the snapshot is "
+                f"of task {snapshot['task']!r} at version {snapshot['version']!r}: pass the "
+                "view of this very snapshot"
+            )
+        return view
 
     def _read_told(self, tree: TaskView) -> Mapping[str, float]:
         told = self.told

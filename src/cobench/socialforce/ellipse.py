@@ -292,7 +292,7 @@ def fit_ellipse(
     n, d = p.shape
     if n < params.min_samples or n == 0:
         return None
-    mean = p.mean(axis=0)
+    mean = np.add.reduce(p, axis=0) / n  # p.mean(axis=0) without its wrapper: the same sum
     if n > 1:
         deviation = p - mean
         covariance = deviation.T @ deviation / (n - 1)

@@ -17,6 +17,7 @@ tree or a ``TaskTreeClient``). Everything it does is returned as events.
 
 from __future__ import annotations
 
+import copy
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -27,6 +28,7 @@ from cobench.planning import (
     Mode,
     Observation,
     RolePlanner,
+    TaskView,
     read_task_view,
 )
 from cobench.robot.controller import ArmController
@@ -35,7 +37,7 @@ from cobench.runtime.executive.approach import approach_skill
 from cobench.runtime.executive.guards import Guards
 from cobench.runtime.executive.jobs import Job, Work
 from cobench.runtime.executive.params import Demonstration, ExecutiveParams, Workspace
-from cobench.runtime.executive.plans import BasePose, NodePlan, workspace_positions
+from cobench.runtime.executive.plans import BasePose, NodePlan, shared_workspace_positions
 from cobench.runtime.executive.ports import DecisionHook, Event, GoalCheck, TaskTreePort
 from cobench.runtime.executive.senses import Senses
 from cobench.skills.executor import ExecutionState, SkillExecutor, Solver, staged_demonstration
@@ -129,6 +131,7 @@ class CooperativeExecutive:
         self._armed: set[str] = set()
         self._anchors: dict[str, World] = {}
         self._last_refusal: tuple[str, str, str] | None = None
+        self._last_view: tuple[Mapping[str, Any], TaskView] | None = None
         self._t = -math.inf
         self.events: list[Event] = []
         """Everything done or seen, oldest first."""
@@ -317,24 +320,24 @@ class CooperativeExecutive:
         """The planner's observation now: the snapshot, the force, where every unfinished
         skill node works (table plane; its keyframes, or its workspace as ``params.workspace``
         says, goal keyframe last), what this robot holds and executes."""
-        view = read_task_view(snapshot)
+        view = self._task_view(snapshot)
         held = next((r.id for r in view.roles if not r.done and self.agent in r.owners), None)
         executing = self.executing
+        params = self.params
+        path_step = None if params.workspace is Workspace.KEYFRAMES else params.path_step
+        object_radius = (
+            params.object_radius if params.workspace is Workspace.PATH_AND_OBJECTS else None
+        )
         keyframes = {}
         for node, leaf in view.leaves.items():
             plan = None if leaf.status is Status.DONE else self.plans.get(node)
             if plan is not None:
-                workspace = self.params.workspace
-                points = workspace_positions(
+                points = shared_workspace_positions(
                     plan,
                     self.world,
                     self.base_pose,
-                    path_step=None if workspace is Workspace.KEYFRAMES else self.params.path_step,
-                    object_radius=(
-                        self.params.object_radius
-                        if workspace is Workspace.PATH_AND_OBJECTS
-                        else None
-                    ),
+                    path_step=path_step,
+                    object_radius=object_radius,
                 )
                 keyframes[node] = points[:, :2]
         return Observation(
@@ -349,7 +352,27 @@ class CooperativeExecutive:
             preferred_order=self.order,
             seed=self.seed,
             told=senses.told,
+            view=view,
         )
+
+    def _task_view(self, snapshot: Mapping[str, Any]) -> TaskView:
+        """``read_task_view(snapshot)``, read afresh only when the snapshot changed.
+
+        Valid: the view is a function of the snapshot's content alone, and the content is
+        compared with a copy of the last snapshot read (a copy, so a later change to that
+        dict cannot fool the comparison), the version's type too (``1 == True == 1.0``, but
+        only an int is a version). A snapshot changes only when the tree does, a few dozen
+        times an episode, while the executive reads one every decision."""
+        last = self._last_view
+        if (
+            last is not None
+            and snapshot == last[0]
+            and type(snapshot["version"]) is type(last[0]["version"])
+        ):
+            return last[1]
+        view = read_task_view(snapshot)
+        self._last_view = (copy.deepcopy(snapshot), view)
+        return view
 
     def _decide(self, senses: Senses) -> None:
         snapshot = self.tree.snapshot()

@@ -10,7 +10,8 @@ keyframe is where its object is *now* plus the taught offset (the skill follows 
 any other is the forward kinematics of its joint values on the arm's base. The executive asks
 for them every decision, so what does not depend on the world (a plan's offsets and joint
 targets, the forward kinematics of a joint keyframe on a given base) is computed once and
-remembered, keyed on exactly what it is computed from.
+remembered, keyed on exactly what it is computed from; so is a plan's last workspace, with
+the exact object positions and base pose it was computed from.
 """
 
 from __future__ import annotations
@@ -114,6 +115,8 @@ _CACHE_SIZE = 256
 _recipes: dict[tuple[int, int], tuple[NodePlan, ArmSpec, tuple[_Keyframe, ...]]] = {}
 _tcp_points: dict[tuple[int, bytes, bytes], tuple[ArmSpec, FloatArray]] = {}
 _rings: dict[tuple[float, float], FloatArray] = {}
+_fractions: dict[int, FloatArray] = {}
+_workspaces: dict[tuple[int, int], tuple[NodePlan, ArmSpec, object, FloatArray]] = {}
 
 
 def _remember(cache: dict[Any, Any], key: object, value: object) -> None:
@@ -174,22 +177,51 @@ def _centre(world: World, name: str, centres: dict[str, FloatArray | None]) -> F
     return centre
 
 
-def _keyframe_points(
-    plan: NodePlan,
-    world: World,
-    base_pose: BasePose,
-    spec: ArmSpec,
-    centres: dict[str, FloatArray | None],
-) -> FloatArray:
-    base: FloatArray | None = None  # asked for once, and only for a joint keyframe
-    points: list[FloatArray] = []
-    for keyframe in _recipe(plan, spec):
+@dataclass(frozen=True, slots=True)
+class _Surroundings:
+    """What a plan's points depend on besides the plan: where each object its keyframes are
+    relative to is now (``None``: unknown to the world), in path order of first use, and the
+    pose of its arm's base (``None``: the plan has no joint keyframe, so it was not asked)."""
+
+    centres: dict[str, FloatArray | None]
+    base: FloatArray | None
+
+    def key(self) -> tuple[object, ...]:
+        """Exactly these values (shapes and bytes): equal keys give equal points."""
+        centres = tuple(
+            None if centre is None else (centre.shape, centre.tobytes())
+            for centre in self.centres.values()
+        )
+        base = None if self.base is None else (self.base.shape, self.base.tobytes())
+        return (tuple(self.centres), centres, base)
+
+
+def _surroundings(
+    plan: NodePlan, world: World, base_pose: BasePose, recipe: tuple[_Keyframe, ...]
+) -> _Surroundings:
+    """Ask ``world`` and ``base_pose`` what ``plan``'s points need, in path order: each
+    object once, the base once and only for a joint keyframe."""
+    centres: dict[str, FloatArray | None] = {}
+    base: FloatArray | None = None
+    for keyframe in recipe:
         if keyframe.reference is None:
             if base is None:
-                base = base_pose(plan.arm)
-            points.append(_tcp_point(keyframe.vector, spec, base))
+                base = np.asarray(base_pose(plan.arm), dtype=np.float64)
+        else:
+            _centre(world, keyframe.reference, centres)
+    return _Surroundings(centres, base)
+
+
+def _keyframe_points(
+    recipe: tuple[_Keyframe, ...], around: _Surroundings, spec: ArmSpec
+) -> FloatArray:
+    points: list[FloatArray] = []
+    for keyframe in recipe:
+        if keyframe.reference is None:
+            assert around.base is not None  # looked up for every recipe with a joint keyframe
+            points.append(_tcp_point(keyframe.vector, spec, around.base))
             continue
-        centre = _centre(world, keyframe.reference, centres)
+        centre = around.centres[keyframe.reference]
         if centre is not None:
             points.append(centre + keyframe.vector)
     return np.array(points, dtype=np.float64).reshape(-1, 3)
@@ -200,7 +232,8 @@ def keyframe_positions(
 ) -> FloatArray:
     """World positions (K, 3) of the TCP at each keyframe of ``plan``'s path, as things are
     now; a keyframe relative to an object the world does not know is left out."""
-    return _keyframe_points(plan, world, base_pose, spec, {})
+    recipe = _recipe(plan, spec)
+    return _keyframe_points(recipe, _surroundings(plan, world, base_pose, recipe), spec)
 
 
 def _ring(radius: float) -> FloatArray:
@@ -236,29 +269,93 @@ def workspace_positions(
     ``object_radius`` (m) around it in the table plane (``None``: no objects), then its
     keyframes in path order with points on the straight line between consecutive ones at most
     ``path_step`` (m) apart (``None``: the keyframes alone)."""
-    centres: dict[str, FloatArray | None] = {}
-    keyframes = _keyframe_points(plan, world, base_pose, spec, centres)
+    points = shared_workspace_positions(
+        plan, world, base_pose, path_step=path_step, object_radius=object_radius, spec=spec
+    )
+    return points.copy()
+
+
+def _exact(value: float | None) -> tuple[float, float] | bool | None:
+    """A key telling apart every ``path_step`` or ``object_radius`` that computes differently
+    (the sign of a zero too); ``False`` for a value of another type, which is not cached."""
+    if value is None:
+        return None
+    if type(value) is not float:
+        return False
+    return (value, math.copysign(1.0, value))
+
+
+def shared_workspace_positions(
+    plan: NodePlan,
+    world: World,
+    base_pose: BasePose,
+    *,
+    path_step: float | None,
+    object_radius: float | None,
+    spec: ArmSpec = YOUBOT_ARM,
+) -> FloatArray:
+    """:func:`workspace_positions` as a read-only array, shared with the calls that find
+    the world as this one does (the executive asks every decision, and most skills'
+    objects and every arm's base stand still between decisions)."""
+    recipe = _recipe(plan, spec)
+    around = _surroundings(plan, world, base_pose, recipe)
+    steps = (_exact(path_step), _exact(object_radius))
+    cacheable = all(step is not False for step in steps)
+    key = (id(plan), id(spec))
+    inputs = (steps, around.key()) if cacheable else None
+    entry = _workspaces.get(key)
+    # valid: the points are a function of the plan and spec (immutable, held by the entry so
+    # their ids stay theirs), the two steps and the surroundings, all compared exactly
+    if entry is not None and entry[0] is plan and entry[1] is spec and entry[2] == inputs:
+        return entry[3]
+    points = _workspace_points(recipe, around, spec, path_step, object_radius)
+    points.setflags(write=False)
+    if cacheable:
+        _remember(_workspaces, key, (plan, spec, inputs, points))
+    return points
+
+
+def _workspace_points(
+    recipe: tuple[_Keyframe, ...],
+    around: _Surroundings,
+    spec: ArmSpec,
+    path_step: float | None,
+    object_radius: float | None,
+) -> FloatArray:
+    keyframes = _keyframe_points(recipe, around, spec)
     blocks: list[FloatArray] = []
     if object_radius is not None:
         ring = _ring(object_radius)
-        for reference in dict.fromkeys(k.reference for k in _recipe(plan, spec)):
-            if reference is None:
-                continue
-            centre = _centre(world, reference, centres)
+        for centre in around.centres.values():
             if centre is not None:
                 blocks.append(centre.reshape(1, 3))
                 blocks.append(centre + ring)
-    for k in range(len(keyframes)):
-        point = keyframes[k]
-        if k and path_step is not None:
+    start = 0  # keyframes before ``start`` are in ``blocks`` already
+    if path_step is not None:
+        for k in range(1, len(keyframes)):
             previous = keyframes[k - 1]
-            delta = point - previous
+            delta = keyframes[k] - previous
             # the Euclidean norm as numpy.linalg.norm computes it: sqrt of the dot product
             gaps = math.ceil(math.sqrt(float(delta.dot(delta))) / path_step)
             if gaps > 1:
-                steps = np.arange(1, gaps, dtype=np.float64) / gaps
-                blocks.append(previous + (point - previous) * steps[:, None])
-        blocks.append(point.reshape(1, 3))
+                blocks.append(keyframes[start:k])
+                blocks.append(previous + delta * _fractions_of(gaps))
+                start = k
+    if start < len(keyframes):
+        blocks.append(keyframes[start:])
     if not blocks:
         return np.zeros((0, 3))
     return np.concatenate(blocks).astype(np.float64, copy=False).reshape(-1, 3)
+
+
+def _fractions_of(gaps: int) -> FloatArray:
+    """``(1/gaps, ..., (gaps-1)/gaps)`` as a column (gaps - 1, 1), remembered per ``gaps``
+    up to ``_CACHE_SIZE``: where the points between two keyframes lie, as fractions of the
+    way."""
+    fractions = _fractions.get(gaps)
+    if fractions is None:
+        fractions = (np.arange(1, gaps, dtype=np.float64) / gaps)[:, None]
+        fractions.setflags(write=False)
+        if gaps <= _CACHE_SIZE:
+            _remember(_fractions, gaps, fractions)
+    return fractions
