@@ -73,12 +73,20 @@ def block(name: str) -> BlockSpec:
 
 
 def arm_base_pose(name: str) -> np.ndarray:
-    """World pose (4x4) of an arm's ``link_0``: at ``arm_base(name)``, yawed ``ARM_BASE_YAW``."""
-    c, s = math.cos(ARM_BASE_YAW), math.sin(ARM_BASE_YAW)
-    pose = np.eye(4)
-    pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
-    pose[:3, 3] = arm_base(name)
-    return pose
+    """World pose (4x4) of an arm's ``link_0``: at ``arm_base(name)``, yawed ``ARM_BASE_YAW``
+    (a fresh array the caller may change)."""
+    pose = _BASE_POSES.get(name)
+    if pose is None:
+        c, s = math.cos(ARM_BASE_YAW), math.sin(ARM_BASE_YAW)
+        pose = np.eye(4)
+        pose[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        pose[:3, 3] = arm_base(name)
+        _BASE_POSES[name] = pose
+    return pose.copy()
+
+
+_BASE_POSES: dict[str, np.ndarray] = {}
+"""Each arm's base pose, built once: the executive asks for it at every decision."""
 
 
 def arm_base(name: str) -> tuple[float, float, float]:

@@ -78,6 +78,8 @@ class TaskTreeManager:
         self._tree = store.open_tree(definition)
         self._snapshot_lock = threading.Lock()
         self._snapshot = self._tree.snapshot()
+        self._get_reply: tuple[dict[str, Any], bytes] | None = None
+        """The last snapshot a get was answered with and that encoded answer."""
         self._queue: queue.SimpleQueue[_Pending | object] = queue.SimpleQueue()
         self._services: list[Subscription] = []
         self._worker: threading.Thread | None = None
@@ -139,8 +141,19 @@ class TaskTreeManager:
         except MessageError as error:
             reply(encode(GetReply(ok=False, version=self.version, snapshot={}, error=str(error))))
             return
+        reply(self._encoded_snapshot())
+
+    def _encoded_snapshot(self) -> bytes:
+        """The get reply for the last persisted snapshot, encoded once per snapshot: every
+        persisted change replaces the snapshot object (it is never changed in place), so the
+        object's identity says whether the encoding is still the snapshot's."""
         snapshot = self.snapshot()
-        reply(encode(GetReply(ok=True, version=int(snapshot["version"]), snapshot=snapshot)))
+        cached = self._get_reply
+        if cached is not None and cached[0] is snapshot:
+            return cached[1]
+        encoded = encode(GetReply(ok=True, version=int(snapshot["version"]), snapshot=snapshot))
+        self._get_reply = (snapshot, encoded)
+        return encoded
 
     def _invalid(self, error: str) -> AdjustReply:
         return AdjustReply(
