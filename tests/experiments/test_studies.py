@@ -130,7 +130,7 @@ def test_a_cells_name_says_its_changes_and_its_key_is_a_safe_file_name(
 
 
 def test_every_built_in_study_has_unique_safe_keys_and_its_references_first() -> None:
-    assert set(STUDIES) == {"baselines", "ablations", "smoke"}
+    assert set(STUDIES) == {"baselines", "ablations", "intent", "smoke"}
     for study in STUDIES.values():
         keys = [check_key(cell.key(i)) for cell in study.cells for i in (0, 99)]
         assert len({k.casefold() for k in keys}) == len(keys), study.name
@@ -255,7 +255,10 @@ def test_a_json_file_that_does_not_parse_is_not_a_study(tmp_path: Path) -> None:
 def test_neither_a_built_in_study_nor_a_file_is_refused(source: str) -> None:
     with pytest.raises(
         ValueError,
-        match=rf"no study '{source}': expected one of \['ablations', 'baselines', 'smoke'\]",
+        match=(
+            rf"no study '{source}': expected one of "
+            r"\['ablations', 'baselines', 'intent', 'smoke'\]"
+        ),
     ):
         load_study(source)
 

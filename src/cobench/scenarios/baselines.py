@@ -20,6 +20,7 @@ import numpy as np
 from cobench.planning import ForceFn, Mode, other_agents_force
 from cobench.runtime.executive import zero_force
 from cobench.scenarios.config import Policy, ScenarioConfig
+from cobench.scenarios.intent import IntentInput
 from cobench.scenarios.people import Human
 from cobench.scenarios.people.instructor import Instructor
 from cobench.scenarios.people.partner import Partner
@@ -59,6 +60,8 @@ def robot_input(episode: Episode) -> RobotInput:
     policy = config.policy
     if policy is Policy.PROXIMITY:
         return _proximity(episode, config.reading.ellipse_floor)
+    if policy is Policy.INTENT:
+        return IntentInput(episode)
     if policy is Policy.ORACLE:
         return _made(_oracle(episode))
     if policy is Policy.FIXED_ORDER:

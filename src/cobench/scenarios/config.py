@@ -14,6 +14,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from enum import StrEnum
+from types import MappingProxyType
 from typing import Any, cast
 
 import numpy as np
@@ -26,6 +27,7 @@ from cobench.socialforce import AxisScaling, SocialForceParams
 
 __all__ = [
     "CONFLICT_DISTANCE",
+    "EXTENSIONS",
     "INSTRUCTOR_ONLY",
     "MODE_SCENARIOS",
     "SCENARIOS",
@@ -35,6 +37,7 @@ __all__ = [
     "ScenarioConfig",
     "ScenarioResult",
     "Variation",
+    "extensions_of",
     "policies_of",
 ]
 from cobench.validation import finite_above
@@ -78,14 +81,36 @@ class Policy(StrEnum):
     """Instructor mode only: the paper's planner never demonstrating (the student must learn
     without being shown)."""
 
+    INTENT = "intent"
+    """Beyond the paper, peer mode only: the paper's planner told the probability that the
+    person heads for each role, from a Bayesian filter over their hand's motion and social
+    force (``cobench.planning.intent``), instead of reading the force itself."""
+
 
 INSTRUCTOR_ONLY: frozenset[Policy] = frozenset({Policy.FULL_DEMO, Policy.NO_DEMO})
 """Policies that only the instructor mode has (they change how lessons are shown)."""
 
 
+EXTENSIONS: Mapping[Policy, frozenset[Mode]] = MappingProxyType(
+    {Policy.INTENT: frozenset({Mode.PEER})}
+)
+"""The policies that go beyond the paper, with the modes they exist in: measured against the
+paper's planner in studies of their own, not among the baselines."""
+
+
 def policies_of(mode: Mode) -> tuple[Policy, ...]:
-    """The policies an experiment in ``mode`` compares, the paper's planner first."""
-    return tuple(p for p in Policy if mode is Mode.INSTRUCTOR or p not in INSTRUCTOR_ONLY)
+    """The policies an experiment in ``mode`` compares (the baselines), the paper's planner
+    first."""
+    return tuple(
+        p
+        for p in Policy
+        if p not in EXTENSIONS and (mode is Mode.INSTRUCTOR or p not in INSTRUCTOR_ONLY)
+    )
+
+
+def extensions_of(mode: Mode) -> tuple[Policy, ...]:
+    """The policies beyond the paper that ``mode`` has."""
+    return tuple(p for p, modes in EXTENSIONS.items() if mode in modes)
 
 
 @dataclass(frozen=True, slots=True)
@@ -336,6 +361,13 @@ class ScenarioConfig:
                 f"instructor scenario, and {self.scenario} is {self.mode.value} mode (expected "
                 f"one of {[p.value for p in policies_of(self.mode)]})"
             )
+        modes = EXTENSIONS.get(self.policy)
+        if modes is not None and self.mode not in modes:
+            raise ValueError(
+                f"policy {self.policy.value!r} exists in {sorted(m.value for m in modes)} mode, "
+                f"and {self.scenario} is {self.mode.value} mode (expected one of "
+                f"{[p.value for p in (*policies_of(self.mode), *extensions_of(self.mode))]})"
+            )
         limit = self.max_time
         if isinstance(limit, bool) or not isinstance(limit, int | float) or not 0 < limit < 1e6:
             raise ValueError(f"max_time must be a number of seconds in (0, 1e6), got {limit!r}")
@@ -447,6 +479,8 @@ class ScenarioResult:
         timeline: who was active when (``cobench.scenarios.fluency.Activity`` intervals).
         person: what the simulated person was drawn as (their intent, compliance, learning
             rate...), for analyses by kind of person; empty for a person from outside.
+        intent: under the intent policy, the calibration of the robot's beliefs against
+            the person's true role (``cobench.scenarios.intent.score_beliefs``); else empty.
     """
 
     config: ScenarioConfig
@@ -459,9 +493,10 @@ class ScenarioResult:
     stop_reason: str | None = None
     timeline: Sequence[Any] = ()
     person: Mapping[str, Any] = field(default_factory=dict)
+    intent: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The object ``cobench run ... --json`` prints."""
+        """The object ``cobench run ... --json`` prints (``intent`` only when there is one)."""
         return {
             "scenario": self.config.scenario,
             "mode": self.config.mode.value,
@@ -487,4 +522,5 @@ class ScenarioResult:
                 for a in self.timeline
             ],
             "person": dict(self.person),
+            **({"intent": dict(self.intent)} if self.intent else {}),
         }

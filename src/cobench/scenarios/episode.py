@@ -573,6 +573,7 @@ class Episode:
             stop_reason=self.stop_reason,
             timeline=activities,
             person=self.hooks.person(self),
+            intent=self.hooks.intent(self),
         )
 
 

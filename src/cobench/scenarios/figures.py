@@ -6,7 +6,9 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
+from cobench.planning.intent import NO_GOAL
 from cobench.scenarios.hooks import ScenarioHooks
+from cobench.scenarios.intent import IntentInput, score_beliefs
 from cobench.scenarios.people import HUMAN, Human
 from cobench.scenarios.people.instructor import Instructor
 from cobench.scenarios.people.partner import Partner
@@ -48,6 +50,23 @@ class PeerScenario(ScenarioHooks):
 
     def metrics(self, episode: Episode, events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         return {"wasted_reaches": wasted_reaches(events)}
+
+    def after_step(self, episode: Episode, t: float) -> None:
+        """Under the intent policy: note the partner's true role beside each new belief of
+        the robot's (for the measurement only; the robot never sees it). A role that is not
+        among the belief's goals (the person claimed it) counts as heading for none."""
+        cue, person = episode.robot_input, episode.human
+        if not isinstance(cue, IntentInput) or not isinstance(person, Partner):
+            return
+        for _, belief in cue.beliefs[len(cue.truths) :]:
+            cue.truths.append(person.role if person.role in belief.probabilities else NO_GOAL)
+
+    def intent(self, episode: Episode) -> dict[str, Any]:
+        cue = episode.robot_input
+        if not isinstance(cue, IntentInput):
+            return {}
+        beliefs = [belief for _, belief in cue.beliefs]
+        return score_beliefs(list(zip(beliefs, cue.truths, strict=False)))
 
     def person(self, episode: Episode) -> dict[str, Any]:
         person = episode.human

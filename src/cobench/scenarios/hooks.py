@@ -70,6 +70,11 @@ class ScenarioHooks:
         (nothing by default)."""
         return {}
 
+    def intent(self, episode: Episode) -> dict[str, Any]:
+        """How well the robot's inferred intent matched the person's true one (under the
+        intent policy; nothing by default)."""
+        return {}
+
     def learned_order(self, episode: Episode) -> tuple[str, ...]:
         """What the robot learned to prefer (a student's order); nothing by default."""
         return ()

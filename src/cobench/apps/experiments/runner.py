@@ -158,16 +158,24 @@ def _write(
 ) -> None:
     """The tables, the analysis and (if asked) the report, each rendered before any is
     written."""
+    from cobench.apps.experiments.calibration import calibration_markdown, pooled_calibration
     from cobench.apps.experiments.report import render_report
     from cobench.apps.experiments.tables import results_markdown
 
     rows = [episode_row(cell, i, r) for cell in study.cells for i, r in enumerate(results[cell])]
+    calibrations = {
+        f"{cell.mode.value} {cell.name}": found
+        for cell in study.cells
+        if (found := pooled_calibration(results[cell])) is not None
+    }
     texts = {
         "episodes.csv": _csv(rows),
         "episodes.json": _json(rows),
         "study.json": _json(analysis),
-        "results.md": results_markdown(analysis),
+        "results.md": results_markdown(analysis) + calibration_markdown(calibrations),
     }
+    if calibrations:
+        texts["calibration.json"] = _json(calibrations)
     if report:
         texts["report.html"] = render_report(analysis)
     out.mkdir(parents=True, exist_ok=True)

@@ -27,7 +27,7 @@ from typing import Any
 import yaml
 
 from cobench.planning import Mode
-from cobench.scenarios.config import ForceReading, Policy, policies_of
+from cobench.scenarios.config import ForceReading, Policy, extensions_of, policies_of
 
 MODES: tuple[Mode, ...] = (Mode.STUDENT, Mode.PEER, Mode.INSTRUCTOR)
 
@@ -57,10 +57,11 @@ class Cell:
                 "the proximity baseline's radius is the reading's ellipse_floor: it must be "
                 f"> 0, got {self.reading.ellipse_floor!r}"
             )
-        if self.policy not in policies_of(self.mode):
+        known = (*policies_of(self.mode), *extensions_of(self.mode))
+        if self.policy not in known:
             raise ValueError(
                 f"policy {self.policy.value!r} is not one of {self.mode.value} mode's "
-                f"{[p.value for p in policies_of(self.mode)]}"
+                f"{[p.value for p in known]}"
             )
 
     @property
@@ -164,6 +165,16 @@ STUDIES: Mapping[str, Study] = {
             "planner's thresholds, where the force is read",
             _ablations(),
             episodes=40,
+        ),
+        Study(
+            "intent",
+            "Beyond the paper: the peer told the person's intent by a Bayesian filter over "
+            "their hand's motion and force, against the paper's planner, the hand's distance "
+            "alone and the oracle",
+            tuple(
+                Cell(Mode.PEER, policy)
+                for policy in (Policy.SOCIAL, Policy.INTENT, Policy.PROXIMITY, Policy.ORACLE)
+            ),
         ),
         Study(
             "smoke",

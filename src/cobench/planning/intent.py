@@ -1,0 +1,211 @@
+"""Which place a person is heading for: a Bayesian filter over goals from their hand's motion
+and social force.
+
+The hypotheses are the candidate goals (e.g. the task's roles, each with the points where its
+unfinished skills work) and :data:`NO_GOAL` (the person is not heading for any of them).
+Each update multiplies the belief by the likelihood of what the hand did over ``dt`` under
+each goal and lets the belief drift towards uniform at the switching rate, a discrete-time
+hidden Markov model (``docs/intent.md`` gives the model and its parameters):
+
+- the **social force** ``F_g`` the person's ellipse exerts on goal ``g`` (the largest over its
+  points, in [0, 1]): a hand whose recent motion projects onto a place says it is going there;
+- the **approach speed** ``a_g`` (m/s): the hand's velocity along the direction to the nearest
+  point of ``g`` (negative when it moves away);
+- :data:`NO_GOAL` is scored as a goal with force ``params.idle_force`` and no approach, so a
+  still hand or one that goes nowhere in particular keeps the belief there.
+
+The log-likelihood of goal ``g`` over ``dt`` is ``dt * (force_gain * F_g + approach_gain *
+a_g)``; the switch is ``(1 - rate * dt) * belief + rate * dt * uniform`` with ``rate =
+params.switch_rate``. Everything is a pure function of its arguments: no clock, no randomness.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+FloatArray = NDArray[np.float64]
+
+NO_GOAL = "none"
+"""The hypothesis that the person is heading for none of the goals."""
+
+
+@dataclass(frozen=True, slots=True)
+class IntentParams:
+    """The filter's model (``docs/intent.md``).
+
+    Attributes:
+        force_gain: log-likelihood per second per unit of social force on a goal (1/s).
+        approach_gain: log-likelihood per second per m/s of approach towards a goal (s/m/s).
+        idle_force: the force the no-goal hypothesis is scored with, in [0, 1): a goal must
+            feel more than this to gain on "none".
+        switch_rate: how often a person changes their mind (1/s): the belief's drift towards
+            uniform, which bounds how sure it gets and how fast it follows a change.
+    """
+
+    force_gain: float = 8.0
+    approach_gain: float = 20.0
+    idle_force: float = 0.2
+    switch_rate: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("force_gain", "approach_gain", "switch_rate"):
+            value = getattr(self, name)
+            if not (_real(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not (_real(self.idle_force) and 0 <= self.idle_force < 1):
+            raise ValueError(f"idle_force must be a number in [0, 1), got {self.idle_force!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class GoalEvidence:
+    """What the hand did towards one goal over the last update.
+
+    Attributes:
+        force: the person's social force on the goal (the largest over its points), [0, 1].
+        approach: the hand's speed towards the goal's nearest point (m/s; < 0: away).
+    """
+
+    force: float
+    approach: float
+
+    def __post_init__(self) -> None:
+        if not (_real(self.force) and 0 <= self.force <= 1):
+            raise ValueError(f"force must be a number in [0, 1], got {self.force!r}")
+        if not _real(self.approach):
+            raise ValueError(f"approach must be a finite number (m/s), got {self.approach!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class IntentBelief:
+    """P(goal | the hand's history), with the parts of the last update.
+
+    Attributes:
+        probabilities: hypothesis -> probability (the goals and :data:`NO_GOAL`; sums to 1).
+        log_likelihoods: hypothesis -> the last update's log-likelihood (0 before any).
+    """
+
+    probabilities: Mapping[str, float]
+    log_likelihoods: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "probabilities", MappingProxyType(dict(self.probabilities)))
+        object.__setattr__(self, "log_likelihoods", MappingProxyType(dict(self.log_likelihoods)))
+
+    @classmethod
+    def uniform(cls, goals: tuple[str, ...] | list[str]) -> IntentBelief:
+        """Every goal and :data:`NO_GOAL` equally likely."""
+        names = _hypotheses(goals)
+        return cls({name: 1.0 / len(names) for name in names})
+
+    def of(self, goal: str) -> float:
+        """P(``goal``); 0 for a goal the belief does not hold."""
+        return self.probabilities.get(goal, 0.0)
+
+    @property
+    def most_likely(self) -> str:
+        """The hypothesis with the largest probability (the first of equals, in order)."""
+        return max(self.probabilities, key=lambda name: self.probabilities[name])
+
+
+def update_belief(
+    belief: IntentBelief,
+    evidence: Mapping[str, GoalEvidence],
+    dt: float,
+    params: IntentParams | None = None,
+) -> IntentBelief:
+    """The belief after ``dt`` s in which the hand showed ``evidence`` (goal -> evidence),
+    under ``params`` (default: :class:`IntentParams`'s).
+
+    The goals are ``evidence``'s keys: a goal the belief does not hold yet enters with the
+    mass a switch would give it; one that is no longer in ``evidence`` (done, or taken by
+    someone else) leaves and the rest is renormalised.
+    """
+    if not (_real(dt) and dt >= 0):
+        raise ValueError(f"dt must be a finite number of seconds >= 0, got {dt!r}")
+    params = IntentParams() if params is None else params
+    for goal, item in evidence.items():
+        if not isinstance(goal, str) or not goal or goal == NO_GOAL:
+            raise ValueError(f"goals are non-empty strings other than {NO_GOAL!r}, got {goal!r}")
+        if not isinstance(item, GoalEvidence):
+            raise ValueError(f"evidence of {goal!r} must be a GoalEvidence, got {item!r}")
+    names = _hypotheses(list(evidence))
+    count = len(names)
+    held = np.array([belief.probabilities.get(name, 0.0) for name in names])
+    if held.sum() <= 0:
+        held = np.full(count, 1.0 / count)
+    held = held / held.sum()
+    switch = min(1.0, params.switch_rate * dt)
+    prior = (1.0 - switch) * held + switch / count
+    logs = np.array(
+        [
+            dt
+            * (
+                params.force_gain * (params.idle_force if name == NO_GOAL else evidence[name].force)
+                + params.approach_gain * (0.0 if name == NO_GOAL else evidence[name].approach)
+            )
+            for name in names
+        ]
+    )
+    weights = np.log(np.maximum(prior, 1e-300)) + logs
+    weights = np.exp(weights - weights.max())
+    posterior = weights / weights.sum()
+    return IntentBelief(
+        dict(zip(names, posterior.tolist(), strict=True)),
+        dict(zip(names, logs.tolist(), strict=True)),
+    )
+
+
+def goal_evidence(
+    hand: ArrayLike,
+    velocity: ArrayLike,
+    points: ArrayLike,
+    force: float,
+) -> GoalEvidence:
+    """The evidence for one goal: ``force`` as given, and the approach speed of a hand at
+    ``hand`` moving at ``velocity`` (table plane, m and m/s) towards the nearest of the goal's
+    ``points`` (K, 2); no approach when the hand is on a point already."""
+    position = np.asarray(hand, dtype=np.float64)[:2]
+    moving = np.asarray(velocity, dtype=np.float64)[:2]
+    places = np.asarray(points, dtype=np.float64).reshape(-1, np.asarray(points).shape[-1])[:, :2]
+    if len(places) == 0:
+        raise ValueError("a goal needs at least one point")
+    offsets = places - position
+    distances = np.sqrt((offsets * offsets).sum(axis=1))
+    nearest = int(np.argmin(distances))
+    if distances[nearest] <= 1e-9:
+        return GoalEvidence(float(force), 0.0)
+    direction = offsets[nearest] / distances[nearest]
+    return GoalEvidence(float(force), float(moving.dot(direction)))
+
+
+def brier_score(belief: IntentBelief, truth: str) -> float:
+    """``sum_h (P(h) - [h == truth])^2`` over the belief's hypotheses (0: certain and
+    right; 2: certain and wrong)."""
+    if truth not in belief.probabilities:
+        raise ValueError(
+            f"truth {truth!r} is not a hypothesis of the belief {list(belief.probabilities)}"
+        )
+    return float(
+        sum((p - (1.0 if name == truth else 0.0)) ** 2 for name, p in belief.probabilities.items())
+    )
+
+
+def _hypotheses(goals: tuple[str, ...] | list[str]) -> tuple[str, ...]:
+    names = tuple(dict.fromkeys(goals))
+    if NO_GOAL in names:
+        raise ValueError(f"{NO_GOAL!r} is the no-goal hypothesis, not a goal's name")
+    return (*names, NO_GOAL)
+
+
+def _real(value: object) -> bool:
+    return (
+        isinstance(value, int | float | np.floating | np.integer)
+        and not isinstance(value, bool)
+        and math.isfinite(float(value))
+    )
