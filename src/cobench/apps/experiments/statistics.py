@@ -36,6 +36,7 @@ def _stats() -> Any:
 
     return stats
 
+
 Value = float | bool | None
 """One episode's value of one metric: a number, a bool (0/1) or ``None`` (not measured)."""
 
