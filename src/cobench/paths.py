@@ -19,6 +19,14 @@ def default_task_db(task_name: str) -> Path:
     return data_dir() / f"{task_name}.taskdb"
 
 
+def file_in_the_way(folder: Path) -> Path | None:
+    """The file that keeps ``folder`` from being a directory: ``folder`` itself or the
+    nearest of its parents that exists, when that is not a directory; ``None`` when
+    ``folder`` is a directory or can be created as one."""
+    existing = next((path for path in (folder, *folder.parents) if path.exists()), None)
+    return None if existing is None or existing.is_dir() else existing
+
+
 def write_atomically(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` (UTF-8) so that a reader sees the old file or the whole new
     one: a temporary file in the same folder, flushed to disk, renamed over ``path``, and the

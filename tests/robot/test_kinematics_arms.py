@@ -42,12 +42,27 @@ def test_an_arm_with_other_joint_frames_gets_its_own_poses() -> None:
     assert not np.allclose(tcp_pose(Q, tilted), tcp_pose(Q, YOUBOT_ARM))
 
 
-def test_an_arm_described_with_lists_has_the_same_kinematics_as_with_tuples() -> None:
-    listed = dataclasses.replace(
+def listed_youbot() -> ArmSpec:
+    """The youBot with each joint's origin angles and axis as lists."""
+    return dataclasses.replace(
         YOUBOT_ARM,
         joints=tuple(
             dataclasses.replace(j, origin_rpy=list(j.origin_rpy), axis=list(j.axis))  # type: ignore[arg-type]
             for j in YOUBOT_ARM.joints
         ),
     )
-    assert np.array_equal(tcp_pose(Q, listed), tcp_pose(Q, YOUBOT_ARM))
+
+
+def test_an_arm_described_with_lists_has_the_same_kinematics_as_with_tuples() -> None:
+    assert np.array_equal(tcp_pose(Q, listed_youbot()), tcp_pose(Q, YOUBOT_ARM))
+
+
+def test_an_arm_described_with_lists_follows_a_change_of_its_lists() -> None:
+    listed = listed_youbot()
+    before = link_poses(Q, listed)
+    listed.joints[1].origin_rpy[0] += 0.2  # type: ignore[index]
+    listed.joints[2].axis[:] = [1.0, 0.0, 0.0]  # type: ignore[index]
+    after = link_poses(Q, listed)
+    assert not np.allclose(after[-1], before[-1])
+    for mine, written_out in zip(after, chain(Q, listed), strict=True):
+        assert np.array_equal(mine, written_out)

@@ -498,7 +498,10 @@ def test_kill_9_of_supervised_nodes_restarts_them_and_they_serve_again(
             time.sleep(1 / 30)
             if decisions:
                 break
-        assert decisions, f"the restarted planner never decided; the launch log:\n{launch.stderr()}"
+        assert decisions, (
+            "the restarted planner never decided; the launch log:\n"
+            f"{launch.stderr()}\n-- the nodes' output:\n{launch.stdout()}"
+        )
         assert decisions[-1]["agent"] == "robot"
         assert decisions[-1]["role"] == "join_bases"  # it read the tree again
     finally:

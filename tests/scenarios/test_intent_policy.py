@@ -13,7 +13,6 @@ import cobench.scenarios.intent as intent_module
 from cobench.apps.experiments.runner import episode_config
 from cobench.apps.experiments.studies import STUDIES, Cell
 from cobench.planning import Mode
-from cobench.planning.intent import NO_GOAL
 from cobench.scenarios import ScenarioConfig, run_scenario
 from cobench.scenarios.config import Policy, ScenarioResult, extensions_of, policies_of
 
@@ -75,4 +74,3 @@ def test_the_intent_policy_is_beyond_the_baselines_and_peer_only() -> None:
         ScenarioConfig("fig4", policy=Policy.INTENT)
     with pytest.raises(ValueError, match="not one of"):
         Cell(Mode.STUDENT, Policy.INTENT)
-    assert NO_GOAL == "none"

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from cobench.robot import YOUBOT_ARM, tcp_position
@@ -29,6 +29,8 @@ def assert_within_limits(q: np.ndarray) -> None:
 
 @settings(max_examples=150, deadline=None)
 @given(configurations(), configurations())
+# a target straight ahead of the base, whose restarts need joint 1 at its lower limit exactly
+@example(np.array([5.0193632189000427e-17, 2.7049999999999996, -4.15625, 0.0, 0.0]), np.zeros(5))
 def test_round_trip_from_another_start(q_star: np.ndarray, q_start: np.ndarray) -> None:
     target = tcp_position(q_star)
     result = solve_ik(target, q_start)

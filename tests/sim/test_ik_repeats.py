@@ -53,3 +53,21 @@ def test_another_start_target_approach_or_budget_is_searched_for_itself() -> Non
     assert others[3].iterations < base.iterations or not others[3].converged
     moved = others[1]
     assert np.linalg.norm(tcp_position(moved.q) - (TARGET + np.array([0.02, 0.0, 0.0]))) < 0.005
+
+
+def test_a_tolerance_or_budget_of_numpys_kinds_is_searched_as_before() -> None:
+    plain = solve_ik(TARGET, START, (0.0, 0.0, -1.0), tolerance=2e-3, max_iterations=50)
+    for tolerance, budget in ((np.array(2e-3), 50), (np.float64(2e-3), np.int64(50))):
+        answer = solve_ik(
+            TARGET,
+            START,
+            (0.0, 0.0, -1.0),
+            tolerance=tolerance,  # type: ignore[arg-type]
+            max_iterations=budget,  # type: ignore[arg-type]
+        )
+        assert answer.q.tobytes() == plain.q.tobytes()
+        assert (answer.position_error, answer.iterations) == (
+            plain.position_error,
+            plain.iterations,
+        )
+        assert bool(answer.converged) == plain.converged

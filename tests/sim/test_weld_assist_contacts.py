@@ -57,7 +57,7 @@ def test_the_touched_block_is_the_one_a_full_scan_finds_in_jumbled_poses() -> No
         bench.reset()
         for name in layout.ARM_NAMES:
             arm = bench.arm(name)
-            low, high = model.jnt_range[[arm._qvel[k] for k in range(5)]].T
+            low, high = model.jnt_range[model.dof_jntid[arm._qvel]].T  # its joints' ranges
             data.qpos[arm._qpos] = rng.uniform(low, high)
             data.qpos[arm._finger_qpos] = rng.uniform(0.0, arm.arm.finger_max, 2)
         mujoco.mj_forward(model, data)

@@ -21,13 +21,14 @@ params.switch_rate``. Everything is a pure function of its arguments: no clock, 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from cobench.validation import is_finite_real
 
 FloatArray = NDArray[np.float64]
 
@@ -56,9 +57,9 @@ class IntentParams:
     def __post_init__(self) -> None:
         for name in ("force_gain", "approach_gain", "switch_rate"):
             value = getattr(self, name)
-            if not (_real(value) and value >= 0):
+            if not (is_finite_real(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-        if not (_real(self.idle_force) and 0 <= self.idle_force < 1):
+        if not (is_finite_real(self.idle_force) and 0 <= self.idle_force < 1):
             raise ValueError(f"idle_force must be a number in [0, 1), got {self.idle_force!r}")
 
 
@@ -75,9 +76,9 @@ class GoalEvidence:
     approach: float
 
     def __post_init__(self) -> None:
-        if not (_real(self.force) and 0 <= self.force <= 1):
+        if not (is_finite_real(self.force) and 0 <= self.force <= 1):
             raise ValueError(f"force must be a number in [0, 1], got {self.force!r}")
-        if not _real(self.approach):
+        if not is_finite_real(self.approach):
             raise ValueError(f"approach must be a finite number (m/s), got {self.approach!r}")
 
 
@@ -126,7 +127,7 @@ def update_belief(
     mass a switch would give it; one that is no longer in ``evidence`` (done, or taken by
     someone else) leaves and the rest is renormalised.
     """
-    if not (_real(dt) and dt >= 0):
+    if not (is_finite_real(dt) and dt >= 0):
         raise ValueError(f"dt must be a finite number of seconds >= 0, got {dt!r}")
     params = IntentParams() if params is None else params
     for goal, item in evidence.items():
@@ -142,14 +143,11 @@ def update_belief(
     held = held / held.sum()
     switch = min(1.0, params.switch_rate * dt)
     prior = (1.0 - switch) * held + switch / count
+    idle = GoalEvidence(params.idle_force, 0.0)
     logs = np.array(
         [
-            dt
-            * (
-                params.force_gain * (params.idle_force if name == NO_GOAL else evidence[name].force)
-                + params.approach_gain * (0.0 if name == NO_GOAL else evidence[name].approach)
-            )
-            for name in names
+            dt * (params.force_gain * seen.force + params.approach_gain * seen.approach)
+            for seen in (evidence.get(name, idle) for name in names)
         ]
     )
     weights = np.log(np.maximum(prior, 1e-300)) + logs
@@ -172,8 +170,8 @@ def goal_evidence(
     ``points`` (K, 2); no approach when the hand is on a point already."""
     position = np.asarray(hand, dtype=np.float64)[:2]
     moving = np.asarray(velocity, dtype=np.float64)[:2]
-    places = np.asarray(points, dtype=np.float64).reshape(-1, np.asarray(points).shape[-1])[:, :2]
-    if len(places) == 0:
+    places = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
+    if places.size == 0:
         raise ValueError("a goal needs at least one point")
     offsets = places - position
     distances = np.sqrt((offsets * offsets).sum(axis=1))
@@ -201,11 +199,3 @@ def _hypotheses(goals: tuple[str, ...] | list[str]) -> tuple[str, ...]:
     if NO_GOAL in names:
         raise ValueError(f"{NO_GOAL!r} is the no-goal hypothesis, not a goal's name")
     return (*names, NO_GOAL)
-
-
-def _real(value: object) -> bool:
-    return (
-        isinstance(value, int | float | np.floating | np.integer)
-        and not isinstance(value, bool)
-        and math.isfinite(float(value))
-    )

@@ -66,7 +66,8 @@ def _rodrigues(k: FloatArray, kk: FloatArray, angle: float) -> FloatArray:
 
 
 _JOINT_CONSTANTS: dict[int, tuple[JointSpec, FloatArray, FloatArray, FloatArray]] = {}
-"""Per joint (by identity; the entry holds the joint, so its id stays its own)."""
+"""Per joint, by identity: the entry holds the joint, so no other object has its id while the
+entry is there."""
 
 
 def _joint_constants(joint: JointSpec) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -75,7 +76,7 @@ def _joint_constants(joint: JointSpec) -> tuple[FloatArray, FloatArray, FloatArr
     whose origin and axis are tuples (immutable: every call would compute these very
     numbers), read-only."""
     entry = _JOINT_CONSTANTS.get(id(joint))
-    if entry is not None and entry[0] is joint:
+    if entry is not None:
         return entry[1], entry[2], entry[3]
     origin = rpy_matrix(joint.origin_rpy)
     k, kk = _cross_matrices(joint.axis)

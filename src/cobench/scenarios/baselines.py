@@ -25,7 +25,7 @@ from cobench.scenarios.people import Human
 from cobench.scenarios.people.instructor import Instructor
 from cobench.scenarios.people.partner import Partner
 from cobench.scenarios.people.student import Student
-from cobench.scenarios.robot import ROBOT
+from cobench.scenarios.robot import CUE_PERIOD, ROBOT
 from cobench.skills.model import stage_count
 from cobench.socialforce import ProximityForce
 from cobench.tasks import Status, snapshot_node
@@ -37,9 +37,6 @@ Told = Mapping[str, float]
 RobotInput = Callable[[float], tuple[ForceFn, Told | None]]
 """The robot's input at time ``t``: the force its planner reads and what it is told instead
 (``None``: nothing, it reads the force)."""
-
-CUE_PERIOD = 0.05
-"""How often a made cue is worked out again (s): the planner's decision period."""
 
 LEARNED_STATES = ("learned", "about_to", "doing")
 """A fig6 student in one of these states has learned the lesson they are on."""

@@ -17,8 +17,6 @@ import numpy as np
 
 from cobench.planning import ForceFn, other_agents_force
 from cobench.planning.intent import (
-    NO_GOAL,
-    GoalEvidence,
     IntentBelief,
     IntentParams,
     brier_score,
@@ -26,14 +24,11 @@ from cobench.planning.intent import (
     update_belief,
 )
 from cobench.runtime.executive import zero_force
-from cobench.scenarios.robot import ROBOT
+from cobench.scenarios.robot import CUE_PERIOD, ROBOT
 from cobench.tasks import Status, snapshot_node
 
 if TYPE_CHECKING:
     from cobench.scenarios.episode import Episode
-
-UPDATE_PERIOD = 0.05
-"""How often the belief is updated (s): the planner's decision period."""
 
 CALIBRATION_BINS = 10
 """Equal-width probability bins of the reliability table."""
@@ -58,16 +53,17 @@ class IntentInput:
         self._velocity = np.zeros(2)
 
     def __call__(self, t: float) -> tuple[ForceFn, Mapping[str, float] | None]:
-        if self._at is None or t - self._at >= UPDATE_PERIOD - 1e-9:
+        if self._at is None or t - self._at >= CUE_PERIOD - 1e-9:
             self._update(t)
         return zero_force, self._told
 
     def _update(self, t: float) -> None:
         episode = self._episode
         sample = episode.last_sample
-        goals = self._goals()
         dt = 0.0 if self._at is None else t - self._at
         self._at = t
+        roles = self._undone_by_role()
+        goals = self._goals(roles)
         if sample is None or not goals:
             return
         self._track(sample)
@@ -80,9 +76,8 @@ class IntentInput:
         belief = self._belief or IntentBelief.uniform(list(goals))
         self._belief = update_belief(belief, evidence, dt, self.params)
         self.beliefs.append((t, self._belief))
-        nodes = self._undone_by_role()
         self._told = {
-            node: self._belief.of(role) for role, members in nodes.items() for node in members
+            node: self._belief.of(role) for role, members in roles.items() for node in members
         }
 
     def _track(self, sample: tuple[float, np.ndarray]) -> None:
@@ -93,6 +88,7 @@ class IntentInput:
         self._sample = sample
 
     def _undone_by_role(self) -> dict[str, list[str]]:
+        """The roles the robot could still take -> their skill nodes not done yet."""
         episode = self._episode
         snapshot = episode.snapshot()
         roles: dict[str, list[str]] = {}
@@ -104,13 +100,13 @@ class IntentInput:
             roles.setdefault(plan.role, []).append(node)
         return roles
 
-    def _goals(self) -> dict[str, np.ndarray]:
-        """Each role the robot could still take -> where its undone skills work (K, 2)."""
-        episode = self._episode
+    def _goals(self, roles: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
+        """Each of ``roles`` (role -> its undone skill nodes) -> where those skills work
+        (K, 2); a role none of whose skills has a place is left out."""
+        regions = self._episode.regions
         goals = {}
-        for role, nodes in self._undone_by_role().items():
-            points = [episode.regions(node)[:, :2] for node in nodes]
-            points = [p for p in points if len(p)]
+        for role, nodes in roles.items():
+            points = [p for p in (regions(node)[:, :2] for node in nodes) if len(p)]
             if points:
                 goals[role] = np.concatenate(points)
         return goals
@@ -122,9 +118,7 @@ def score_beliefs(beliefs: Sequence[tuple[IntentBelief, str]]) -> dict[str, Any]
     (every hypothesis of every belief counts once; a reliability diagram's points)."""
     if not beliefs:
         return {"brier": None, "bins": []}
-    scores = [
-        brier_score(belief, truth) for belief, truth in beliefs if truth in belief.probabilities
-    ]
+    scores = [brier_score(belief, truth) for belief, truth in beliefs]
     counts = np.zeros(CALIBRATION_BINS)
     predicted = np.zeros(CALIBRATION_BINS)
     hits = np.zeros(CALIBRATION_BINS)
@@ -148,4 +142,4 @@ def score_beliefs(beliefs: Sequence[tuple[IntentBelief, str]]) -> dict[str, Any]
     return {"brier": float(np.mean(scores)) if scores else None, "bins": bins}
 
 
-__all__ = ["NO_GOAL", "GoalEvidence", "IntentInput", "score_beliefs"]
+__all__ = ["IntentInput", "score_beliefs"]

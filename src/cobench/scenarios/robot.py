@@ -29,6 +29,10 @@ from cobench.tasks import TaskTree, load_task_definition
 ROBOT = "robot"
 """The robot's agent id."""
 
+CUE_PERIOD = 0.05
+"""How often a cue the robot is told instead of a force (a baseline's, the intent filter's) is
+worked out again (s): the planner's decision period."""
+
 TASK = "construction"
 """The task every scenario of the suite builds."""
 

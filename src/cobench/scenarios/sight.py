@@ -9,7 +9,6 @@ or skills can reach a person: only what MuJoCo shows of the bodies and what the 
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Mapping
 from typing import Any
 
@@ -18,6 +17,7 @@ import numpy as np
 from cobench.scenarios.people.view import ArmSight, BlockSight, PersonView, Tablet
 from cobench.scene import layout
 from cobench.sim.workbench import Workbench
+from cobench.tasks import SnapshotMemo
 
 LINKS = tuple(range(1, 6))
 """The arm links a person sees move (link 0 is the fixed base)."""
@@ -36,8 +36,9 @@ class PersonSight:
         }
         self._link_rows = {arm: np.array(links) for arm, links in self._links.items()}
         self._velocity = np.zeros(6)
-        self._shown: tuple[Mapping[str, Any], Tablet] | None = None
-        """The last snapshot the tablet was built from (a private copy) and that tablet."""
+        self._tablet = SnapshotMemo(Tablet.from_snapshot)
+        """The tablet of the last snapshot shown (a person looks far more often than the
+        tree changes)."""
 
     def view(self, t: float, snapshot: Mapping[str, Any], *, hand_busy: bool) -> PersonView:
         """The view at ``t`` with the tablet showing ``snapshot``."""
@@ -55,18 +56,6 @@ class PersonSight:
             hand_busy=hand_busy,
             tablet=self._tablet(snapshot),
         )
-
-    def _tablet(self, snapshot: Mapping[str, Any]) -> Tablet:
-        """The tablet showing ``snapshot``: the last one again while the tree is unchanged
-        (a person looks far more often than the tree changes). It is compared with a private
-        copy of the snapshot it was built from, so a caller that changes a snapshot it passed
-        before cannot make it stale."""
-        shown = self._shown
-        if shown is not None and shown[0] == snapshot:
-            return shown[1]
-        tablet = Tablet.from_snapshot(snapshot)
-        self._shown = (copy.deepcopy(snapshot), tablet)
-        return tablet
 
     def _arm(self, arm: str) -> ArmSight:
         mujoco, model, data = self.bench.mujoco, self.bench.model, self.bench.data

@@ -56,17 +56,16 @@ def _span(indices: NDArray[np.int_]) -> slice | NDArray[np.int_]:
     return indices
 
 
-@dataclass(slots=True)
+@dataclass(frozen=True, slots=True)
 class _Plan:
     """The joint actuators' values at the coming physics steps of one trajectory.
 
     They are a function of the time and of the trajectory alone (the actuators' lead and
-    range are fixed), so they hold for as long as the command is the same object with the
-    same ``key`` (``_key``): its start time, duration, start and target as they were, and
-    how they were stored.
+    range are fixed), so they hold for any command with the same ``key`` (``_key``): the
+    start time, duration, start and target they were computed from, and how those were
+    stored.
     """
 
-    command: CommandState
     key: tuple[Any, ...]
     rows: dict[float, FloatArray]
     """Time (s) of each planned step → the joint actuators' values then."""
@@ -115,8 +114,10 @@ class SimArmController:
         write): its target and gripper target then, and the actuators' values it left."""
         self._held_at: tuple[bytes, float] = (b"", 0.0)
         self._held_ctrl = b""
-        self._options_of: Any = None
-        self._options_view: Any = None
+        self._options = model.opt
+        """The model's physics options, a live view (``model.opt`` makes a new view each
+        time): the timestep is read from it at every step, as the arm's other addresses and
+        gains are taken from this model once."""
         self._plan: _Plan | None = None
         """The actuator values of the trajectory playing, for its next physics steps."""
         self.reset(np.asarray(layout.REST_POSE, dtype=np.float64))
@@ -193,7 +194,6 @@ class SimArmController:
         data.ctrl[self._finger_ctrl] = width
         self.command = CommandState.holding(self.bench.time, q, width)
         """What the arm has been commanded (trajectory and gripper)."""
-        self._holding = None
 
     def setpoint(self, t: float) -> FloatArray:
         """Where the trajectory wants the joints at time ``t`` (what the arm tracks)."""
@@ -210,7 +210,7 @@ class SimArmController:
             held = (command.target.tobytes(), command.gripper_target)
             if held == self._held_at and ctrl[self._ctrl_span].tobytes() == self._held_ctrl:
                 return
-        timestep = float(self._options().timestep)
+        timestep = float(self._options.timestep)
         ctrl[self._ctrl] = self._joint_values(command, t, timestep)
         # Fingers travel at the gripper's real speed, like the youBot's driver moves them.
         command.advance_fingers(self.arm.finger_velocity * timestep)
@@ -222,26 +222,18 @@ class SimArmController:
             self._held_at = (command.target.tobytes(), command.gripper_target)
             self._held_ctrl = ctrl[self._ctrl_span].tobytes()
 
-    def _options(self) -> Any:
-        """The model's physics options (``model.opt``): a live view of the model's, kept as
-        long as the bench has that model (asking ``model.opt`` makes a new view each time)."""
-        model = self.bench.model
-        if self._options_of is not model:
-            self._options_of, self._options_view = model, model.opt
-        return self._options_view
-
     def _joint_values(self, command: CommandState, t: float, timestep: float) -> FloatArray:
         """The joint actuators' values at time ``t``: the trajectory's setpoint with velocity
         feed-forward, within the actuators' range. While a trajectory plays they come from
         the plan, made here for this step and the next ``PLANNED_STEPS - 1`` (at ``t`` plus
         whole steps: where the next calls will be) when it has no row for ``t``."""
+        key = _key(command)
         plan = self._plan
-        if plan is not None and plan.command is command:
+        if plan is not None and plan.key == key:
             row = plan.rows.get(t)
-            if row is not None and plan.key == _key(command):
+            if row is not None:
                 return row
         end = command.t0 + command.duration
-        key = _key(command)
         if command.duration <= 0 or t >= end or not _plannable(key):
             position, velocity = command.reference(t)
             values: FloatArray = (position + self._lead * velocity).clip(
@@ -261,8 +253,10 @@ class SimArmController:
         position, velocity = command.start + s * delta, ds * delta
         values = (position + self._lead * velocity).clip(self._ctrl_low, self._ctrl_high)
         rows = dict(zip(times, values, strict=True))
-        rows.pop(0.0, None)  # equal to -0.0, which may give another sign of zero
-        self._plan = _Plan(command, key, rows)
+        # A time of 0.0 equals -0.0 (and so does a start time in the key), yet each may give
+        # a zero of its own sign at that instant: no row for it.
+        rows.pop(0.0, None)
+        self._plan = _Plan(key, rows)
         first: FloatArray = values[0]
         return first
 

@@ -42,6 +42,8 @@ __all__ = ["IKResult", "solve_ik"]
 _PREFIX = "arm"
 _RESTARTS = 4
 """Grid postures to restart from when ``q_start`` does not lead to a solution."""
+_WRAP = 1e-9
+"""Radians by which a restart's joint 1 may miss its lower limit and still be taken to it."""
 _GOOD_APPROACH = 0.02
 """Approach error (rad) below which no further start is tried."""
 _STEP = 1.0
@@ -104,6 +106,9 @@ class _Seeds:
         yaw = azimuth + side
         q1 = np.mod(self.j1_sign * (yaw - self.j1_yaw), 2 * np.pi)
         lower, upper = self.arm.joints[0].lower, self.arm.joints[0].upper
+        # A yaw a rounding error below joint 1's lower limit wraps to just under 2 pi: take
+        # it back to the limit (a target straight ahead of the base needs q1 at 0 exactly).
+        q1 = np.where((q1 > upper) & (q1 - 2 * np.pi >= lower - _WRAP), lower, q1)
         ok = (q1 >= lower) & (q1 <= upper)
         score = np.hypot(np.abs(self.tcp[:, 0]) - radius, self.tcp[:, 2] - rel[2])
         if approach is not None:
@@ -278,20 +283,25 @@ def solve_ik(
 
     solver = _solver(arm)
     start = np.clip(start, arm.lower, arm.upper)
-    key = (
-        target.tobytes(),
-        start.tobytes(),
-        None if direction is None else direction.tobytes(),
-        tolerance,
-        max_iterations,
-    )
+    key: tuple[Any, ...] | None = None
+    # Only a float tolerance and an int budget are remembered: a number of another kind may
+    # equal one of them yet search otherwise (a float32 tolerance) or not hash (a 0-d array).
+    if type(tolerance) is float and type(max_iterations) is int:
+        key = (
+            target.tobytes(),
+            start.tobytes(),
+            None if direction is None else direction.tobytes(),
+            tolerance,
+            max_iterations,
+        )
     with solver.lock:
-        found = solver.solved.get(key)
+        found = None if key is None else solver.solved.get(key)
         if found is None:
             found = _search(solver, start, target, direction, tolerance, max_iterations)
-            if len(solver.solved) >= _SOLVED:
-                solver.solved.clear()
-            solver.solved[key] = found
+            if key is not None:
+                if len(solver.solved) >= _SOLVED:
+                    solver.solved.clear()
+                solver.solved[key] = found
     q_best, err_best, angle_best, total = found
     return IKResult(
         q=q_best.copy(),

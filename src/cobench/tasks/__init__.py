@@ -27,7 +27,7 @@ from cobench.tasks.errors import (
 )
 from cobench.tasks.model import Change, Kind, NodeSpec, NodeState, Op, Status
 from cobench.tasks.parsing import load_definition, parse_definition, parse_text
-from cobench.tasks.snapshot import snapshot_node, state_problems
+from cobench.tasks.snapshot import SnapshotMemo, snapshot_node, state_problems
 from cobench.tasks.tree import TaskTree
 
 __all__ = [
@@ -42,6 +42,7 @@ __all__ = [
     "Op",
     "PreconditionError",
     "SnapshotError",
+    "SnapshotMemo",
     "Status",
     "TaskDefinition",
     "TaskDefinitionError",

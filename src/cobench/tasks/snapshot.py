@@ -7,13 +7,16 @@ rules, so a corrupt or foreign snapshot is refused instead of producing an impos
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import copy
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from cobench.tasks.definition import TaskDefinition
 from cobench.tasks.errors import SnapshotError
 from cobench.tasks.model import Status
+
+T = TypeVar("T")
 
 SNAPSHOT_KEYS = ("version", "task", "root")
 _STATUSES = tuple(s.value for s in Status)
@@ -170,3 +173,31 @@ def snapshot_node(snapshot: Mapping[str, Any], node_id: str) -> Mapping[str, Any
             return found
         stack.extend(node.get("children", ()))
     raise KeyError(f"the snapshot has no node {node_id!r}")
+
+
+class SnapshotMemo(Generic[T]):
+    """What was last made from a snapshot, made again only when a snapshot differs.
+
+    For readers that look at the tree far more often than it changes (a planner deciding 20
+    times a second, a person glancing at the tablet). Valid for anything that is a function
+    of the snapshot's content alone: the content is compared with a private copy of the last
+    snapshot made from (so a caller changing a dict it passed before cannot fool it), and the
+    version's type too (``1 == True``, but only an int is a version).
+    """
+
+    def __init__(self, make: Callable[[Mapping[str, Any]], T]) -> None:
+        self._make = make
+        self._last: tuple[Mapping[str, Any], T] | None = None
+
+    def __call__(self, snapshot: Mapping[str, Any]) -> T:
+        """``make(snapshot)``, or the last one made if ``snapshot`` is the same."""
+        last = self._last
+        if last is not None and _same(snapshot, last[0]):
+            return last[1]
+        made = self._make(snapshot)
+        self._last = (copy.deepcopy(snapshot), made)
+        return made
+
+
+def _same(snapshot: Mapping[str, Any], kept: Mapping[str, Any]) -> bool:
+    return bool(snapshot == kept) and type(snapshot.get("version")) is type(kept.get("version"))

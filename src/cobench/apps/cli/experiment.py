@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -74,10 +75,21 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     study.set_defaults(handler=study_main, func=study_main)
 
 
-def _run(args: argparse.Namespace, play: Any) -> StudyOutcome | int:
-    name = "experiment" if args.command == "experiment" else "study"
+def _run_options(args: argparse.Namespace) -> dict[str, Any]:
+    """What both commands pass on to :func:`run_study` as given on the command line."""
+    return {
+        "jobs": args.jobs,
+        "cluster": args.cluster,
+        "progress": not args.no_progress,
+        "hand": args.hand,
+        "report": args.report,
+    }
+
+
+def _run(name: str, run: Callable[[], StudyOutcome]) -> StudyOutcome | int:
+    """``run()``, or the exit status after printing why it failed as ``cobench NAME``."""
     try:
-        return play()  # type: ignore[no-any-return]
+        return run()
     except (ValueError, ConnectionError, CorruptResultError) as error:
         print(f"cobench {name}: error: {error}", file=sys.stderr)
         return 2
@@ -106,18 +118,8 @@ def main(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("experiments-out") / args.mode
     episodes = sweep.DEFAULT_EPISODES if args.episodes is None else args.episodes
     outcome = _run(
-        args,
-        lambda: sweep.run_experiment(
-            args.mode,
-            episodes,
-            args.seed,
-            out,
-            jobs=args.jobs,
-            cluster=args.cluster,
-            progress=not args.no_progress,
-            hand=args.hand,
-            report=args.report,
-        ),
+        "experiment",
+        lambda: sweep.run_experiment(args.mode, episodes, args.seed, out, **_run_options(args)),
     )
     return outcome if isinstance(outcome, int) else _show(args, outcome)
 
@@ -132,19 +134,12 @@ def study_main(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("experiments-out") / study.name
     episodes = study.episodes if args.episodes is None else args.episodes
     command = f"cobench study {args.study} --episodes {episodes} --seed {args.seed}"
+    if args.hand != "model":
+        command += f" --hand {args.hand}"
     outcome = _run(
-        args,
+        "study",
         lambda: run_study(
-            study,
-            out,
-            episodes=episodes,
-            seed=args.seed,
-            jobs=args.jobs,
-            cluster=args.cluster,
-            progress=not args.no_progress,
-            hand=args.hand,
-            report=args.report,
-            command=command + ("" if args.hand == "model" else f" --hand {args.hand}"),
+            study, out, episodes=episodes, seed=args.seed, command=command, **_run_options(args)
         ),
     )
     return outcome if isinstance(outcome, int) else _show(args, outcome)

@@ -19,20 +19,21 @@ from cobench.apps.experiments.statistics import mean_interval
 def pooled_calibration(
     results: Sequence[Mapping[str, Any]], seed: int = 0
 ) -> dict[str, Any] | None:
-    """The calibration of ``results`` (episode result dicts), or ``None`` if none has one."""
+    """The calibration of ``results`` (episode result dicts), or ``None`` if none has one;
+    ``seed`` (the study's) seeds the Brier score's bootstrap."""
     scored = [r["intent"] for r in results if r.get("intent", {}).get("brier") is not None]
     if not scored:
         return None
     brier = mean_interval([s["brier"] for s in scored], np.random.default_rng([seed, 7]))
+    assert brier is not None  # every scored episode has a Brier score
+    # Per bin: the beliefs, and the sums of their predicted and observed values.
     pooled: dict[tuple[float, float], list[float]] = {}
     for entry in scored:
         for b in entry["bins"]:
-            count, predicted, observed = pooled.setdefault((b["low"], b["high"]), [0, 0.0, 0.0])
-            pooled[(b["low"], b["high"])] = [
-                count + b["count"],
-                predicted + b["predicted"] * b["count"],
-                observed + b["observed"] * b["count"],
-            ]
+            sums = pooled.setdefault((b["low"], b["high"]), [0, 0.0, 0.0])
+            sums[0] += b["count"]
+            sums[1] += b["predicted"] * b["count"]
+            sums[2] += b["observed"] * b["count"]
     bins = [
         {
             "low": low,
@@ -43,7 +44,6 @@ def pooled_calibration(
         }
         for (low, high), (count, predicted, observed) in sorted(pooled.items())
     ]
-    assert brier is not None
     return {
         "episodes": len(scored),
         "brier": {"mean": brier.mean, "low": brier.low, "high": brier.high},

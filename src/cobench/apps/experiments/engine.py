@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
-from cobench.paths import write_atomically
+from cobench.paths import file_in_the_way, write_atomically
 from cobench.scenarios.config import ScenarioConfig
 from cobench.validation import positive
 
@@ -190,13 +190,13 @@ def run_jobs(
     """
     checked = _check_jobs(jobs)
     _check_play(play)
-    _check_int("retries", retries, 0)
+    check_int("retries", retries, 0)
     if cluster is not None and workers is not None:
         raise ValueError(
             f"workers={workers!r} is for local runs; the cluster at {cluster!r} has its own "
             "workers: pass one of cluster and workers"
         )
-    local = (os.cpu_count() or 1) if workers is None else _check_int("workers", workers, 1)
+    local = (os.cpu_count() or 1) if workers is None else check_int("workers", workers, 1)
     if cluster is not None and (not isinstance(cluster, str) or not cluster.strip()):
         raise ValueError(
             f"cluster must be a Dask scheduler address (tcp://host:8786), got {cluster!r}"
@@ -223,7 +223,8 @@ def run_jobs(
     return {job.key: stored[job.key] for job in checked}
 
 
-def _check_int(name: str, value: object, minimum: int) -> int:
+def check_int(name: str, value: object, minimum: int) -> int:
+    """``value`` if it is an int (not a bool) >= ``minimum``; else ``ValueError`` naming it."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
     return value
@@ -267,8 +268,8 @@ def _check_play(play: object) -> None:
 
 def _check_folder(folder: Path) -> None:
     """Refuse a folder that is a file or lies under one."""
-    existing = next((path for path in (folder, *folder.parents) if path.exists()), None)
-    if existing is not None and not existing.is_dir():
+    existing = file_in_the_way(folder)
+    if existing is not None:
         where = "is" if existing == folder else f"lies under {str(existing)!r}, which is"
         raise ValueError(
             f"folder {str(folder)!r} {where} a file; expected a directory (or a path that does "

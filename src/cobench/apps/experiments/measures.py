@@ -69,10 +69,5 @@ def values_of(rows: Sequence[Mapping[str, Any]], measure: str) -> list[float | N
     """``measure`` of every row, in order, as numbers (a yes/no as 1/0): ``None`` where an
     episode has no value (the completion time of an episode that did not complete, no arm
     ever moving)."""
-    values: list[float | None] = []
-    for row in rows:
-        value = row.get(measure)
-        if measure == "completion_time" and not row.get("completed"):
-            value = None
-        values.append(None if value is None else float(value))
-    return values
+    values = (row.get(measure) for row in rows)
+    return [None if value is None else float(value) for value in values]

@@ -4,7 +4,8 @@ cluster, resumable), then the analysis, and the files a researcher keeps.
 Into its output folder a study writes ``episodes/`` (one JSON file per episode, written as it
 finishes: an interrupted study resumes from them), ``episodes.csv`` and ``episodes.json`` (one
 row per episode), ``study.json`` (the tables, paired effects, findings), ``results.md`` (the
-tables as Markdown, the command above them) and, when asked, ``report.html``.
+tables as Markdown, the command above them), ``calibration.json`` when a cell's policy infers
+the person's intent (how well its beliefs matched), and, when asked, ``report.html``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import csv
 import io
 import json
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,13 +23,20 @@ import numpy as np
 
 from cobench.apps.experiments.analysis import analyse as analyse_study
 from cobench.apps.experiments.analysis import episode_row
-from cobench.apps.experiments.engine import EpisodeJob, play_summary, run_jobs
+from cobench.apps.experiments.calibration import calibration_markdown, pooled_calibration
+from cobench.apps.experiments.engine import (
+    EpisodeJob,
+    Play,
+    check_int,
+    play_summary,
+    run_jobs,
+)
 from cobench.apps.experiments.participants import participant_results
 from cobench.apps.experiments.studies import Cell, Study
+from cobench.apps.experiments.tables import results_markdown
+from cobench.paths import file_in_the_way
 from cobench.scenarios.config import HAND_SOURCES, ScenarioConfig, Variation
 from cobench.scenarios.registry import MODE_SCENARIOS
-
-Play = Callable[[ScenarioConfig], dict[str, Any]]
 
 STORE = "episodes"
 """The folder (under a study's output) of its per-episode results."""
@@ -46,12 +54,6 @@ def episode_config(cell: Cell, episode: int, seed: int, hand: str) -> ScenarioCo
         reading=cell.reading,
         hand=hand,
     )
-
-
-def _count(name: str, value: object, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,25 +107,23 @@ def run_study(
         ValueError: a bad argument (nothing is played).
         engine errors: see :func:`cobench.apps.experiments.engine.run_jobs`.
     """
-    count = study.episodes if episodes is None else _count("episodes", episodes, 1)
-    _count("seed", seed, 0)
+    count = study.episodes if episodes is None else check_int("episodes", episodes, 1)
+    check_int("seed", seed, 0)
     if jobs is not None:
-        _count("jobs", jobs, 1)
+        check_int("jobs", jobs, 1)
     if hand not in HAND_SOURCES:
         raise ValueError(f"hand must be one of {HAND_SOURCES}, got {hand!r}")
     out = Path(out_dir)
-    for path in (out, *out.parents):
-        if path.exists():
-            if not path.is_dir():
-                raise ValueError(f"{path} is a file; expected a directory for the study's output")
-            break
+    blocking = file_in_the_way(out)
+    if blocking is not None:
+        raise ValueError(f"{blocking} is a file; expected a directory for the study's output")
     planned = [
-        (cell, i, EpisodeJob(cell.key(i), episode_config(cell, i, seed, hand)))
+        (cell, EpisodeJob(cell.key(i), episode_config(cell, i, seed, hand)))
         for cell in study.cells
         for i in range(count)
     ]
     stored = run_jobs(
-        [job for _, _, job in planned],
+        [job for _, job in planned],
         out / STORE,
         play,
         cluster=cluster,
@@ -132,7 +132,7 @@ def run_study(
         description=f"study {study.name}",
     )
     results = {
-        cell: tuple(stored[job.key] for c, _, job in planned if c == cell) for cell in study.cells
+        cell: tuple(stored[job.key] for c, job in planned if c == cell) for cell in study.cells
     }
     shown = command or f"cobench study {study.name} --episodes {count} --seed {seed}"
     sessions = participant_results(study.name, participants)
@@ -157,16 +157,17 @@ def _write(
     report: bool,
 ) -> None:
     """The tables, the analysis and (if asked) the report, each rendered before any is
-    written."""
-    from cobench.apps.experiments.calibration import calibration_markdown, pooled_calibration
+    written. The intent's calibration is pooled here rather than in the analysis: only
+    these files show it (``study.json`` does not hold it)."""
+    # Imported here: only a study with a report needs the module, and every ``cobench``
+    # command's start (whose parser imports this one) would otherwise pay for reading it.
     from cobench.apps.experiments.report import render_report
-    from cobench.apps.experiments.tables import results_markdown
 
     rows = [episode_row(cell, i, r) for cell in study.cells for i, r in enumerate(results[cell])]
     calibrations = {
         f"{cell.mode.value} {cell.name}": found
         for cell in study.cells
-        if (found := pooled_calibration(results[cell])) is not None
+        if (found := pooled_calibration(results[cell], seed=analysis["seed"])) is not None
     }
     texts = {
         "episodes.csv": _csv(rows),

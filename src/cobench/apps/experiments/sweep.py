@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import os
 
-from cobench.apps.experiments.engine import play_summary
-from cobench.apps.experiments.runner import Play, StudyOutcome, run_study
+from cobench.apps.experiments.engine import Play, play_summary
+from cobench.apps.experiments.runner import StudyOutcome, run_study
 from cobench.apps.experiments.studies import Cell, Study
 from cobench.planning import Mode
 from cobench.scenarios.config import policies_of

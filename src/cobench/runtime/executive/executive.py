@@ -17,7 +17,6 @@ tree or a ``TaskTreeClient``). Everything it does is returned as events.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -28,7 +27,6 @@ from cobench.planning import (
     Mode,
     Observation,
     RolePlanner,
-    TaskView,
     read_task_view,
 )
 from cobench.robot.controller import ArmController
@@ -37,13 +35,13 @@ from cobench.runtime.executive.approach import approach_skill
 from cobench.runtime.executive.guards import Guards
 from cobench.runtime.executive.jobs import Job, Work
 from cobench.runtime.executive.params import Demonstration, ExecutiveParams, Workspace
-from cobench.runtime.executive.plans import BasePose, NodePlan, shared_workspace_positions
+from cobench.runtime.executive.plans import BasePose, NodePlan, workspace_positions
 from cobench.runtime.executive.ports import DecisionHook, Event, GoalCheck, TaskTreePort
 from cobench.runtime.executive.senses import Senses
 from cobench.skills.executor import ExecutionState, SkillExecutor, Solver, staged_demonstration
 from cobench.skills.features import World, state_reference
 from cobench.skills.model import Skill, SkillError, stage_count
-from cobench.tasks import Status, TaskTreeError
+from cobench.tasks import SnapshotMemo, Status, TaskTreeError
 
 
 class CooperativeExecutive:
@@ -131,7 +129,8 @@ class CooperativeExecutive:
         self._armed: set[str] = set()
         self._anchors: dict[str, World] = {}
         self._last_refusal: tuple[str, str, str] | None = None
-        self._last_view: tuple[Mapping[str, Any], TaskView] | None = None
+        self._task_view = SnapshotMemo(read_task_view)
+        """The task view of the last snapshot read (read again only when the tree changed)."""
         self._t = -math.inf
         self.events: list[Event] = []
         """Everything done or seen, oldest first."""
@@ -332,7 +331,7 @@ class CooperativeExecutive:
         for node, leaf in view.leaves.items():
             plan = None if leaf.status is Status.DONE else self.plans.get(node)
             if plan is not None:
-                points = shared_workspace_positions(
+                points = workspace_positions(
                     plan,
                     self.world,
                     self.base_pose,
@@ -354,25 +353,6 @@ class CooperativeExecutive:
             told=senses.told,
             view=view,
         )
-
-    def _task_view(self, snapshot: Mapping[str, Any]) -> TaskView:
-        """``read_task_view(snapshot)``, read afresh only when the snapshot changed.
-
-        Valid: the view is a function of the snapshot's content alone, and the content is
-        compared with a copy of the last snapshot read (a copy, so a later change to that
-        dict cannot fool the comparison), the version's type too (``1 == True == 1.0``, but
-        only an int is a version). A snapshot changes only when the tree does, a few dozen
-        times an episode, while the executive reads one every decision."""
-        last = self._last_view
-        if (
-            last is not None
-            and snapshot == last[0]
-            and type(snapshot["version"]) is type(last[0]["version"])
-        ):
-            return last[1]
-        view = read_task_view(snapshot)
-        self._last_view = (copy.deepcopy(snapshot), view)
-        return view
 
     def _decide(self, senses: Senses) -> None:
         snapshot = self.tree.snapshot()

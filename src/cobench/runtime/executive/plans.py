@@ -112,10 +112,10 @@ class _Keyframe:
 _CACHE_SIZE = 256
 """Entries each cache below keeps before it starts afresh (a run has a few dozen plans)."""
 
+# Keyed on the identities of a plan and a spec: each entry holds them, so no other object has
+# their ids while it is there.
 _recipes: dict[tuple[int, int], tuple[NodePlan, ArmSpec, tuple[_Keyframe, ...]]] = {}
-_tcp_points: dict[tuple[int, bytes, bytes], tuple[ArmSpec, FloatArray]] = {}
-_rings: dict[tuple[float, float], FloatArray] = {}
-_fractions: dict[int, FloatArray] = {}
+_tcp_points: dict[tuple[int, bytes, tuple[int, ...], bytes], tuple[ArmSpec, FloatArray]] = {}
 _workspaces: dict[tuple[int, int], tuple[NodePlan, ArmSpec, object, FloatArray]] = {}
 
 
@@ -127,10 +127,10 @@ def _remember(cache: dict[Any, Any], key: object, value: object) -> None:
 
 def _recipe(plan: NodePlan, spec: ArmSpec) -> tuple[_Keyframe, ...]:
     """``plan``'s path as :class:`_Keyframe` s. A plan and its skill are immutable, so this is
-    computed once per plan and spec; the entry holds both, so their ids stay theirs."""
+    computed once per plan and spec."""
     key = (id(plan), id(spec))
     entry = _recipes.get(key)
-    if entry is not None and entry[0] is plan and entry[1] is spec:
+    if entry is not None:
         return entry[2]
     skill = plan.skill
     rest = np.array([(j.lower + j.upper) / 2 for j in spec.joints])
@@ -153,11 +153,11 @@ def _recipe(plan: NodePlan, spec: ArmSpec) -> tuple[_Keyframe, ...]:
 
 def _tcp_point(q: FloatArray, spec: ArmSpec, base: FloatArray) -> FloatArray:
     """``tcp_position(q, spec, base)``, remembered for the exact same ``q`` and ``base``
-    (a joint keyframe on an arm's fixed base is the same point every time)."""
-    base = np.asarray(base, dtype=np.float64)
-    key = (id(spec), q.tobytes(), base.tobytes() if base.shape == (4, 4) else b"")
+    (a joint keyframe on an arm's fixed base is the same point every time; a base that
+    ``tcp_position`` refuses is never remembered, so it is refused every time)."""
+    key = (id(spec), q.tobytes(), base.shape, base.tobytes())
     entry = _tcp_points.get(key)
-    if entry is not None and entry[0] is spec and base.shape == (4, 4):
+    if entry is not None:
         return entry[1]
     point = tcp_position(q, spec, base)
     point.setflags(write=False)
@@ -236,23 +236,12 @@ def keyframe_positions(
     return _keyframe_points(recipe, _surroundings(plan, world, base_pose, recipe), spec)
 
 
-def _ring(radius: float) -> FloatArray:
-    """Eight offsets (8, 3) on a circle of ``radius`` in the table plane, remembered per
-    radius (its sign bit included: a ring of -0.0 has zeros of its own sign)."""
-    key = (float(radius), math.copysign(1.0, radius)) if isinstance(radius, int | float) else None
-    ring = None if key is None else _rings.get(key)
-    if ring is None:
-        ring = np.array(
-            [
-                np.array([np.cos(a), np.sin(a), 0.0]) * radius
-                for a in np.linspace(0.0, 2 * np.pi, 8, endpoint=False)
-            ],
-            dtype=np.float64,
-        )
-        ring.setflags(write=False)
-        if key is not None:
-            _remember(_rings, key, ring)
-    return ring
+_RING = np.array(
+    [[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0.0, 2 * np.pi, 8, endpoint=False)]
+)
+"""Eight unit offsets (8, 3) on a circle in the table plane: times a radius, the points
+around an object."""
+_RING.setflags(write=False)
 
 
 def workspace_positions(
@@ -269,10 +258,22 @@ def workspace_positions(
     ``object_radius`` (m) around it in the table plane (``None``: no objects), then its
     keyframes in path order with points on the straight line between consecutive ones at most
     ``path_step`` (m) apart (``None``: the keyframes alone)."""
-    points = shared_workspace_positions(
-        plan, world, base_pose, path_step=path_step, object_radius=object_radius, spec=spec
-    )
-    return points.copy()
+    recipe = _recipe(plan, spec)
+    around = _surroundings(plan, world, base_pose, recipe)
+    steps = (_exact(path_step), _exact(object_radius))
+    cacheable = all(step is not False for step in steps)
+    key = (id(plan), id(spec))
+    inputs = (steps, around.key()) if cacheable else None
+    entry = _workspaces.get(key)
+    # Remembered per plan, since the executive asks every decision and most skills' objects
+    # and every arm's base stand still between decisions. Valid: the points are a function of
+    # the plan and spec (immutable), the two steps and the surroundings, all compared exactly.
+    if entry is not None and entry[2] == inputs:
+        return entry[3].copy()
+    points = _workspace_points(recipe, around, spec, path_step, object_radius)
+    if cacheable:
+        _remember(_workspaces, key, (plan, spec, inputs, points.copy()))
+    return points
 
 
 def _exact(value: float | None) -> tuple[float, float] | bool | None:
@@ -285,36 +286,6 @@ def _exact(value: float | None) -> tuple[float, float] | bool | None:
     return (value, math.copysign(1.0, value))
 
 
-def shared_workspace_positions(
-    plan: NodePlan,
-    world: World,
-    base_pose: BasePose,
-    *,
-    path_step: float | None,
-    object_radius: float | None,
-    spec: ArmSpec = YOUBOT_ARM,
-) -> FloatArray:
-    """:func:`workspace_positions` as a read-only array, shared with the calls that find
-    the world as this one does (the executive asks every decision, and most skills'
-    objects and every arm's base stand still between decisions)."""
-    recipe = _recipe(plan, spec)
-    around = _surroundings(plan, world, base_pose, recipe)
-    steps = (_exact(path_step), _exact(object_radius))
-    cacheable = all(step is not False for step in steps)
-    key = (id(plan), id(spec))
-    inputs = (steps, around.key()) if cacheable else None
-    entry = _workspaces.get(key)
-    # valid: the points are a function of the plan and spec (immutable, held by the entry so
-    # their ids stay theirs), the two steps and the surroundings, all compared exactly
-    if entry is not None and entry[0] is plan and entry[1] is spec and entry[2] == inputs:
-        return entry[3]
-    points = _workspace_points(recipe, around, spec, path_step, object_radius)
-    points.setflags(write=False)
-    if cacheable:
-        _remember(_workspaces, key, (plan, spec, inputs, points))
-    return points
-
-
 def _workspace_points(
     recipe: tuple[_Keyframe, ...],
     around: _Surroundings,
@@ -325,7 +296,7 @@ def _workspace_points(
     keyframes = _keyframe_points(recipe, around, spec)
     blocks: list[FloatArray] = []
     if object_radius is not None:
-        ring = _ring(object_radius)
+        ring = _RING * object_radius
         for centre in around.centres.values():
             if centre is not None:
                 blocks.append(centre.reshape(1, 3))
@@ -339,23 +310,11 @@ def _workspace_points(
             gaps = math.ceil(math.sqrt(float(delta.dot(delta))) / path_step)
             if gaps > 1:
                 blocks.append(keyframes[start:k])
-                blocks.append(previous + delta * _fractions_of(gaps))
+                fractions = np.arange(1, gaps, dtype=np.float64) / gaps  # of the way
+                blocks.append(previous + delta * fractions[:, None])
                 start = k
     if start < len(keyframes):
         blocks.append(keyframes[start:])
     if not blocks:
         return np.zeros((0, 3))
     return np.concatenate(blocks).astype(np.float64, copy=False).reshape(-1, 3)
-
-
-def _fractions_of(gaps: int) -> FloatArray:
-    """``(1/gaps, ..., (gaps-1)/gaps)`` as a column (gaps - 1, 1), remembered per ``gaps``
-    up to ``_CACHE_SIZE``: where the points between two keyframes lie, as fractions of the
-    way."""
-    fractions = _fractions.get(gaps)
-    if fractions is None:
-        fractions = (np.arange(1, gaps, dtype=np.float64) / gaps)[:, None]
-        fractions.setflags(write=False)
-        if gaps <= _CACHE_SIZE:
-            _remember(_fractions, gaps, fractions)
-    return fractions
