@@ -8,6 +8,7 @@ message crosses the TCP link. Deliveries are awaited with a deadline, never a fi
 from __future__ import annotations
 
 import itertools
+import json
 import socket
 import threading
 import time
@@ -428,3 +429,16 @@ def test_in_process_bus_passes_requests_as_bytes() -> None:
         assert type(seen[0]) is bytes
     finally:
         bus.close()
+
+
+def test_only_listening_sessions_leave_dialling_to_the_greater_id() -> None:
+    """Two listening peers told of each other at once must not both dial: the crossing links
+    can close each other for good (the restarted-planner flake of the launcher's kill -9
+    test). A session that does not listen cannot be dialled, so it must dial everyone."""
+    listening, _ = ZenohBus._config(ZenohOptions(listen=("tcp/127.0.0.1:0",)))
+    dialling, _ = ZenohBus._config(ZenohOptions(connect=("tcp/127.0.0.1:7447",)))
+    greater = {"peer": {"to_router": "always", "to_peer": "greater-zid"}}
+    for scouting in ("gossip", "multicast"):
+        key = f"scouting/{scouting}/autoconnect_strategy"
+        assert json.loads(listening.get_json(key)) == greater
+        assert json.loads(dialling.get_json(key)) is None  # Zenoh's default: dial every peer

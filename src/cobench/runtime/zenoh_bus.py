@@ -126,6 +126,15 @@ class ZenohBus:
         config.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
         config.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
         config.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+        if options.listen:
+            # Of two listening peers that learn of each other at once (both told by the seed
+            # they joined through), only the one with the greater id dials. With Zenoh's
+            # default, both dial, and the two crossing links can close each other with no
+            # new attempt, leaving that pair unlinked for good. A session that does not
+            # listen cannot be dialled, so it keeps dialling every peer it learns of.
+            strategy = json.dumps({"peer": {"to_router": "always", "to_peer": "greater-zid"}})
+            config.insert_json5("scouting/gossip/autoconnect_strategy", strategy)
+            config.insert_json5("scouting/multicast/autoconnect_strategy", strategy)
         if options.connect:
             config.insert_json5("connect/exit_on_failure", "true")
             config.insert_json5("connect/timeout_ms", str(int(options.connect_timeout * 1000)))
