@@ -7,7 +7,7 @@
 # does not stop the install: only the browser tests need it, and they say so when it is missing.
 set -euo pipefail
 required=(libegl1 libgl1-mesa-dri libosmesa6)
-optional=(chromium)
+optional=(chromium nodejs npm)
 missing() {
     for p in "$@"; do
         dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || echo "$p"

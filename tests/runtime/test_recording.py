@@ -1,4 +1,4 @@
-"""The MCAP recorder: ROS 2 CDR where a standard type fits, JSON
+"""The MCAP recorder: ROS 2 CDR (by rosbags) where a ROS type fits, JSON
 elsewhere, files the ``mcap`` readers and ``rosbags`` open, thread-safe and bounded, clear
 errors on bad paths; and the observation record that replay rebuilds the force from."""
 
@@ -30,12 +30,11 @@ from cobench.runtime.recording import (
     RecordingError,
     rebuild_force,
 )
-from cobench.runtime.recording.cdr import (
+from cobench.runtime.recording.rostypes import (
     POINT_CLOUD2,
     POINT_STAMPED,
-    POINT_STAMPED_MSGDEF,
+    from_payload,
     point_cloud2,
-    point_stamped,
 )
 from cobench.socialforce import SocialForceField, SocialForceParams
 
@@ -82,7 +81,7 @@ def test_point_stamped_is_byte_identical_to_the_ros2_serialization() -> None:
         point=types["geometry_msgs/msg/Point"](x=0.25, y=-0.5, z=0.125),
     )
     expected = bytes(HUMBLE.serialize_cdr(message, POINT_STAMPED))
-    ours = point_stamped(hand(12.34, 0.25, -0.5, 0.125))
+    ours = from_payload(POINT_STAMPED, hand(12.34, 0.25, -0.5, 0.125))
     assert ours.data == expected
     assert ours.stamp_ns == 12_340_000_000
 
@@ -118,7 +117,7 @@ def test_a_payload_that_is_no_point_stamped_is_refused_with_a_message(payload: b
     from cobench.runtime.codec import MessageError
 
     with pytest.raises(MessageError, match="PointStamped"):
-        point_stamped(payload)
+        from_payload(POINT_STAMPED, payload)
 
 
 # -- the recorder ----------------------------------------------------------------------------
@@ -149,7 +148,7 @@ def test_hand_is_cdr_point_stamped_and_other_topics_json(bus: InProcessBus, tmp_
         schema = info.schemas[hand_channel.schema_id]
         assert (schema.name, schema.encoding) == (POINT_STAMPED, "ros2msg")
         text = schema.data.decode()
-        assert text == POINT_STAMPED_MSGDEF
+        assert text == HUMBLE.generate_msgdef(POINT_STAMPED, ros_version=2)[0]
         for section in (
             "MSG: std_msgs/Header",
             "MSG: builtin_interfaces/Time",

@@ -22,8 +22,8 @@ from rosbags.typesys import Stores, get_typestore
 from cobench.apps.cli.parser import main as cobench
 from cobench.apps.cli.recording import add_parser
 from cobench.runtime.recording import RecordingError, replay
-from cobench.runtime.recording.cdr import POINT_STAMPED
-from cobench.runtime.recording.topics import EPISODE_TOPICS
+from cobench.runtime.recording.rostypes import POINT_STAMPED
+from cobench.runtime.recording.topics import EPISODE_TOPICS, ROS_TYPES
 from cobench.scenarios import Policy, ScenarioConfig, run_scenario
 
 pytestmark = pytest.mark.slow
@@ -78,9 +78,9 @@ def test_every_topic_is_there_with_its_encoding_and_count(
         for topic, c in channels.items()
     }
     for topic, channel in channels.items():
-        if topic == "/hand/position":
+        if topic in ROS_TYPES:
             assert channel.message_encoding == "cdr"
-            assert summary.schemas[channel.schema_id].name == POINT_STAMPED
+            assert summary.schemas[channel.schema_id].name == ROS_TYPES[topic].name
             assert summary.schemas[channel.schema_id].encoding == "ros2msg"
         else:
             assert channel.message_encoding == "json", topic
@@ -151,8 +151,8 @@ def test_rosbags_reads_every_topic_and_decodes_the_hand(
         assert reader.message_count == sum(expected.values())
         hand = next(c for c in reader.connections if c.topic == "/hand/position")
         assert (hand.msgtype, hand.ext.serialization_format) == (POINT_STAMPED, "cdr")
-        others = {c.ext.serialization_format for c in reader.connections if c is not hand}
-        assert others == {"json"}
+        formats = {c.topic: c.ext.serialization_format for c in reader.connections}
+        assert formats == {t: "cdr" if t in ROS_TYPES else "json" for t in expected}
         points = [
             HUMBLE.deserialize_cdr(raw, POINT_STAMPED).point
             for _, _, raw in reader.messages(connections=[hand])

@@ -1,9 +1,11 @@
 """Recording bus topics to MCAP, and replaying a recording's decisions (docs/design.md §7).
 
-- :class:`McapRecorder` writes every message of some topics to an MCAP file: the hand as ROS 2
-  ``geometry_msgs/msg/PointStamped`` (CDR), the Kinect cloud as ``sensor_msgs/msg/PointCloud2``,
-  everything else as JSON channels; the file opens in the ``mcap`` readers, ``rosbags`` and
-  Foxglove.
+- :class:`McapRecorder` writes every message of some topics to an MCAP file: the topics that
+  carry a ROS 2 type (:data:`.topics.ROS_TYPES`: the hand as ``geometry_msgs/msg/PointStamped``,
+  the Kinect cloud as ``sensor_msgs/msg/PointCloud2``, ``/joint_states``, ``/tf``, the social
+  force's markers and cobench's own ``cobench_msgs``) in CDR, encoded by ``rosbags``
+  (:mod:`.rostypes`), everything else as JSON channels; the file opens in the ``mcap``
+  readers, ``rosbags``, ``@mcap/core`` and Foxglove.
 - ``/planner/observation`` (:mod:`.observation`) carries each decision with what it was made
   from; :func:`replay` makes every recorded decision again and compares.
 - :class:`~cobench.runtime.recording.publisher.EpisodePublisher` (imported from its module: it

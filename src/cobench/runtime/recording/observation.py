@@ -35,7 +35,12 @@ from numpy.typing import ArrayLike
 from cobench.planning import Decision, ForceFn, Mode, Observation, PlannerParams
 from cobench.runtime.bus import Bus
 from cobench.runtime.codec import encode
-from cobench.runtime.recording.topics import DECISION_TOPIC, OBSERVATION_TOPIC
+from cobench.runtime.recording.shapes import decision_message
+from cobench.runtime.recording.topics import (
+    DECISION_MSG_TOPIC,
+    DECISION_TOPIC,
+    OBSERVATION_TOPIC,
+)
 from cobench.socialforce import ProximityForce, SocialForceField, SocialForceParams
 from cobench.socialforce.estimator import TIME_TOLERANCE
 
@@ -145,11 +150,13 @@ def publish_decision(
 ) -> None:
     """Publish one decision: with ``force`` (its ``force`` record), first its observation on
     ``/planner/observation`` (reliably: a replay needs every one), then the decision on
-    ``/planner/decision`` (lossy: it is for the screens)."""
+    ``/planner/decision`` (lossy: it is for the screens) and, shaped as a
+    ``cobench_msgs/msg/Decision``, on ``/planner/decision/typed`` (lossy too)."""
     if force is not None:
         message = observation_message(observation, decision, force)
         bus.publish(OBSERVATION_TOPIC, encode(message))
     bus.publish(DECISION_TOPIC, encode(decision.to_dict()), lossy=True)
+    bus.publish(DECISION_MSG_TOPIC, encode(decision_message(decision)), lossy=True)
 
 
 def _zero(points: np.ndarray) -> np.ndarray:

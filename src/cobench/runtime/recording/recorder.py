@@ -1,20 +1,22 @@
 """``McapRecorder``: every message of some bus topics into one MCAP file.
 
-Topics that fit a standard ROS 2 type (``topics.ROS_TYPES``: the hand as
-``geometry_msgs/msg/PointStamped``, the Kinect cloud as ``sensor_msgs/msg/PointCloud2``) are
-written in CDR with a ``ros2msg`` schema; every other topic is a JSON channel (message encoding
-``json``), the bus payload unchanged. The file has the ``ros2`` profile, chunks (zstd), message
-indexes and a summary, so the ``mcap`` readers, ``rosbags`` (``rosbags.rosbag2.Reader`` opens
-the file itself) and Foxglove open it.
+Topics that carry a ROS 2 type (``topics.ROS_TYPES``: the hand as
+``geometry_msgs/msg/PointStamped``, the Kinect cloud as ``sensor_msgs/msg/PointCloud2``,
+``/joint_states``, ``/tf``, the social force's markers and cobench's own ``cobench_msgs``) are
+written in CDR by ``rosbags`` with the type's full definition as a ``ros2msg`` schema
+(:mod:`.rostypes`); every other topic is a JSON channel (message encoding ``json``), the bus
+payload unchanged. The file has the ``ros2`` profile, zstd-compressed chunks, message indexes
+and a summary, so the ``mcap`` readers, ``rosbags`` (``rosbags.rosbag2.Reader`` opens the file
+itself), ``@mcap/core`` and Foxglove open it.
 
 JSON channels have no schema by default (schema id 0, self-describing JSON): MCAP and
 Foxglove allow that, and ``rosbags`` refuses to open any file holding a ``jsonschema`` schema
 (it knows ``ros2msg`` and IDL schemas only). ``json_schemas=True`` writes a minimal JSON
 schema per topic instead, for tools that want one.
 
-Times: a stamped message (CDR types) is logged at its own stamp; every other message at the
-recorder's clock (seconds) when it arrived: simulated time for a simulated episode, wall time
-by default.
+Times: a stamped message (a typed one with a header, or a list of stamped ones: ``/tf``, the
+markers) is logged at its own stamp; every other message at the recorder's clock (seconds)
+when it arrived: simulated time for a simulated episode, wall time by default.
 
 Bus callbacks only enqueue (a bounded queue); one writer thread encodes and writes. When the
 queue is full, a message of a ``lossy`` topic is dropped (and counted); any other message waits
@@ -41,7 +43,7 @@ import msgspec
 from cobench.runtime.bus import Bus, Subscription
 from cobench.runtime.codec import MessageError
 from cobench.runtime.names import check_name
-from cobench.runtime.recording.cdr import RosType
+from cobench.runtime.recording.rostypes import RosType
 from cobench.runtime.recording.topics import ROS_TYPES
 
 log = logging.getLogger(__name__)
@@ -280,7 +282,8 @@ class McapRecorder:
             except MessageError as error:
                 self._reject(topic, error)
                 return
-            data, log_time = message.data, message.stamp_ns
+            data = message.data
+            log_time = _stamp_ns(received) if message.stamp_ns is None else message.stamp_ns
         else:
             try:
                 msgspec.json.decode(payload)

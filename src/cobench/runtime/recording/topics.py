@@ -1,9 +1,11 @@
 """The topics of one episode on the bus, and how a recording keeps each (docs/web.md's table).
 
-``ROS_TYPES`` are the topics written as a standard ROS 2 type in CDR; every other topic is
-written as JSON. ``LOSSY_TOPICS`` are high-rate visual streams a live recorder may drop from
-when its queue is full (the same ones the rosbridge gateway drops); nothing else is ever
-dropped.
+``ROS_TYPES`` are the topics written as a ROS 2 type in CDR (standard types, and cobench's
+own ``cobench_msgs``); every other topic is written as JSON. The typed topics besides the
+hand and the Kinect are published next to the JSON topics the pages read, with the same
+information in the ROS message's shape (:mod:`.shapes`). ``LOSSY_TOPICS`` are high-rate
+visual streams a live recorder may drop from when its queue is full (the same ones the
+rosbridge gateway drops); nothing else is ever dropped.
 """
 
 from __future__ import annotations
@@ -11,7 +13,17 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from cobench.runtime.nodes.messages import HAND_TOPIC
-from cobench.runtime.recording.cdr import POINT_CLOUD2_TYPE, POINT_STAMPED_TYPE, RosType
+from cobench.runtime.recording.rostypes import (
+    DECISION_TYPE,
+    ELLIPSE_TYPE,
+    JOINT_STATE_TYPE,
+    MARKER_ARRAY_TYPE,
+    POINT_CLOUD2_TYPE,
+    POINT_STAMPED_TYPE,
+    TASK_TREE_TYPE,
+    TF_MESSAGE_TYPE,
+    RosType,
+)
 
 WORKBENCH_TOPIC = "/workbench/state"
 FORCE_TOPIC = "/social_force/human"
@@ -23,6 +35,22 @@ HAND_COMMAND_TOPIC = "/hand/command"
 TASK_STATE_TOPIC = "/task_tree/state"
 TASK_EVENTS_TOPIC = "/task_tree/events"
 CLOCK_TOPIC = "/clock"
+JOINT_STATES_TOPIC = "/joint_states"
+TF_TOPIC = "/tf"
+FORCE_MARKER_TOPIC = FORCE_TOPIC + "/marker"
+ELLIPSE_TOPIC = FORCE_TOPIC + "/ellipse"
+DECISION_MSG_TOPIC = DECISION_TOPIC + "/typed"
+TASK_TREE_MSG_TOPIC = TASK_STATE_TOPIC + "/typed"
+
+TYPED_TOPICS: tuple[str, ...] = (
+    JOINT_STATES_TOPIC,
+    TF_TOPIC,
+    FORCE_MARKER_TOPIC,
+    ELLIPSE_TOPIC,
+    DECISION_MSG_TOPIC,
+    TASK_TREE_MSG_TOPIC,
+)
+"""The episode's topics in a ROS 2 type of their own, published next to the JSON ones."""
 
 EPISODE_TOPICS: tuple[str, ...] = (
     HAND_TOPIC,
@@ -33,6 +61,7 @@ EPISODE_TOPICS: tuple[str, ...] = (
     EVENTS_TOPIC,
     TASK_STATE_TOPIC,
     TASK_EVENTS_TOPIC,
+    *TYPED_TOPICS,
 )
 """What a recorded ``cobench run`` publishes and records (``/kinect/points`` too in the demo)."""
 
@@ -53,14 +82,29 @@ ROS_TYPES: Mapping[str, RosType] = {
     HAND_TOPIC: POINT_STAMPED_TYPE,
     HAND_COMMAND_TOPIC: POINT_STAMPED_TYPE,
     KINECT_TOPIC: POINT_CLOUD2_TYPE,
+    JOINT_STATES_TOPIC: JOINT_STATE_TYPE,
+    TF_TOPIC: TF_MESSAGE_TYPE,
+    FORCE_MARKER_TOPIC: MARKER_ARRAY_TYPE,
+    ELLIPSE_TOPIC: ELLIPSE_TYPE,
+    DECISION_MSG_TOPIC: DECISION_TYPE,
+    TASK_TREE_MSG_TOPIC: TASK_TREE_TYPE,
 }
-"""Topics recorded as a standard ROS 2 type (CDR); the others are JSON channels."""
+"""Topics recorded as a ROS 2 type (CDR); the others are JSON channels."""
 
 LOSSY_TOPICS: frozenset[str] = frozenset(
-    {HAND_TOPIC, WORKBENCH_TOPIC, FORCE_TOPIC, KINECT_TOPIC, HAND_COMMAND_TOPIC}
+    {
+        HAND_TOPIC,
+        WORKBENCH_TOPIC,
+        FORCE_TOPIC,
+        KINECT_TOPIC,
+        HAND_COMMAND_TOPIC,
+        JOINT_STATES_TOPIC,
+        TF_TOPIC,
+    }
 )
-"""Visual streams a live recorder may drop from when it falls behind; decisions,
-observations, events and task tree state are never dropped."""
+"""Visual streams a live recorder may drop from when it falls behind (the social force's
+typed topics too, by their prefix); decisions, observations, events and task tree state are
+never dropped."""
 
 
 def is_lossy(topic: str) -> bool:
