@@ -110,7 +110,8 @@ KINECT_RANGE = (0.4, 4.0)
 
 def kinect_depth_sigma(depth: FloatOrArray) -> FloatOrArray:
     """Axial noise (m, 1 σ) of a Kinect depth reading at ``depth`` m (Nguyen et al., 2012)."""
-    return 0.0012 + 0.0019 * (depth - 0.4) ** 2
+    sigma: FloatOrArray = 0.0012 + 0.0019 * (depth - 0.4) ** 2
+    return sigma
 
 
 HAND_START = (0.0, -0.33, 0.12)

@@ -99,7 +99,7 @@ def _panels(figure: Figure, count: int) -> list[Axes]:
     """``count`` axes in a grid of up to three columns."""
     columns = min(3, count)
     rows = math.ceil(count / columns)
-    grid = figure.subplots(rows, columns, squeeze=False).ravel().tolist()
+    grid: list[Axes] = figure.subplots(rows, columns, squeeze=False).ravel().tolist()
     for spare in grid[count:]:
         spare.remove()
     return grid[:count]
