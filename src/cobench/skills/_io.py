@@ -8,6 +8,7 @@ import fcntl
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager, suppress
@@ -15,6 +16,12 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from cobench.skills.model import SkillError
+
+MAX_DEPTH = 64
+"""Most levels of nested arrays and objects in a skill file (the lab's files have eight): a
+deeper document would exhaust the stack of the code that copies and writes it."""
+
+_SURROGATE = re.compile("[\ud800-\udfff]")
 
 
 class _DuplicateKeyError(Exception):
@@ -49,15 +56,49 @@ def read_json(path: str | os.PathLike[str]) -> tuple[Any, str]:
 
 
 def parse_json(text: str, source: str) -> Any:
-    """``text`` parsed as JSON; ``SkillError`` naming ``source`` if it is not JSON."""
+    """``text`` parsed as JSON; ``SkillError`` naming ``source`` if it is not JSON, nests
+    deeper than :data:`MAX_DEPTH`, or holds what could not be written back (a number of
+    thousands of digits, a lone UTF-16 surrogate such as ``"\\ud800"``)."""
     try:
-        return json.loads(text, object_pairs_hook=_unique_pairs)
+        document = json.loads(text, object_pairs_hook=_unique_pairs)
     except json.JSONDecodeError as error:
         raise SkillError(
             f"{source}: not valid JSON: {error.msg} at line {error.lineno} column {error.colno}"
         ) from None
     except _DuplicateKeyError as error:
         raise SkillError(f"{source}: key {error.key!r} appears twice in one JSON object") from None
+    except RecursionError:
+        raise SkillError(
+            f"{source}: nested too deeply to read: expected at most {MAX_DEPTH} levels of "
+            "arrays and objects"
+        ) from None
+    except ValueError as error:  # json's limit on the digits of an int
+        raise SkillError(f"{source}: a number cannot be read: {error}") from None
+    _check_values(document, source)
+    return document
+
+
+def _check_values(document: Any, source: str) -> None:
+    """``SkillError`` if ``document`` nests deeper than :data:`MAX_DEPTH` or has a string
+    that is not Unicode text (a lone surrogate, which UTF-8 cannot encode)."""
+    pending: list[tuple[Any, int]] = [(document, 0)]
+    while pending:
+        value, depth = pending.pop()
+        if isinstance(value, dict | list):
+            if depth >= MAX_DEPTH:
+                raise SkillError(
+                    f"{source}: nested more than {MAX_DEPTH} levels of arrays and objects deep"
+                )
+            if isinstance(value, dict):
+                pending.extend((key, depth) for key in value)
+                pending.extend((item, depth + 1) for item in value.values())
+            else:
+                pending.extend((item, depth + 1) for item in value)
+        elif isinstance(value, str) and _SURROGATE.search(value):
+            raise SkillError(
+                f"{source}: the string {value[:40]!r} holds a lone UTF-16 surrogate: expected "
+                "Unicode text"
+            )
 
 
 def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
@@ -140,7 +181,7 @@ class Reader:
 
     def fail(self, where: str, message: str) -> NoReturn:
         """Raise the error for ``where``."""
-        prefix = f"{self.source}: {where}: " if where else f"{self.source}: "
+        prefix = f"{self.source}: {_printable(where)}: " if where else f"{self.source}: "
         raise SkillError(prefix + message)
 
     def object(self, value: Any, where: str) -> dict[str, Any]:
@@ -206,6 +247,12 @@ class Reader:
                 self.fail(f"{where}[{k}]", f"unknown {what} {sid!r}")
             out.append(sid)
         return out
+
+
+def _printable(text: str) -> str:
+    """``text`` with its control characters escaped (a key ``"\\n"`` reads ``\\n``), so an
+    error naming a field is one line whatever the field is called."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in text)
 
 
 def join(where: str, key: str) -> str:

@@ -123,23 +123,33 @@ class TaskDefinition:
     def _check_cycles(self) -> None:
         edges = {node_id: self._wait_edges(node_id) for node_id in self._nodes}
         state: dict[str, int] = {}  # 1: on the current path, 2: known to reach no cycle
-        path: list[tuple[str, str | None]] = []
-
-        def visit(node_id: str) -> None:
-            state[node_id] = 1
-            for target, declared_by in edges[node_id]:
+        path: list[tuple[str, str | None]] = []  # the edges taken to the node being visited
+        # A depth-first search with its own stack: a chain of waits may be as long as the
+        # task has nodes, far more than Python's recursion allows.
+        for first in self._nodes:
+            if first in state:
+                continue
+            state[first] = 1
+            stack = [(first, iter(edges[first]))]
+            while stack:
+                node_id, todo = stack[-1]
+                step = next(todo, None)
+                if step is None:
+                    state[node_id] = 2
+                    stack.pop()
+                    if stack:
+                        path.pop()
+                    continue
+                target, declared_by = step
                 path.append((node_id, declared_by))
                 if state.get(target) == 1:
                     start = next(i for i, (n, _) in enumerate(path) if n == target)
                     _raise_cycle(path[start:])
-                if target not in state:
-                    visit(target)
-                path.pop()
-            state[node_id] = 2
-
-        for node_id in self._nodes:
-            if node_id not in state:
-                visit(node_id)
+                if target in state:
+                    path.pop()
+                else:
+                    state[target] = 1
+                    stack.append((target, iter(edges[target])))
 
     # -- queries ------------------------------------------------------------------------
 

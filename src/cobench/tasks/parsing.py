@@ -25,6 +25,13 @@ Format = Literal["yaml", "json"]
 SUFFIXES: Mapping[str, Format] = {".yaml": "yaml", ".yml": "yaml", ".json": "json"}
 """File suffixes :func:`load_definition` understands."""
 
+MAX_DEPTH = 32
+"""Most levels of nodes in a task (the shipped tasks have three or four)."""
+
+MAX_NODES = 10_000
+"""Most nodes in a task, counted as written: a YAML alias repeats a whole subtree, so a few
+lines of anchors could otherwise stand for millions of nodes."""
+
 TASK_KEYS = ("name", "description", "root")
 NODE_KEYS = ("id", "name", "kind", "skill", "preconditions", "children")
 _KINDS = tuple(k.value for k in Kind)
@@ -33,19 +40,28 @@ _KINDS = tuple(k.value for k in Kind)
 def parse_definition(data: object, *, source: str | None = None) -> TaskDefinition:
     """Build a validated :class:`TaskDefinition` from a decoded YAML/JSON document."""
     try:
-        return _parse_task(data, source)
+        return _parse_task(data, source, _Budget())
     except TaskDefinitionError as err:
         raise (err.with_source(source) if source and not err.source else err) from None
 
 
 def parse_text(text: str, fmt: Format, *, source: str | None = None) -> TaskDefinition:
     """Decode YAML or JSON ``text`` and build a validated definition from it."""
+    what = "JSON" if fmt == "json" else "YAML"
     try:
         data: object = json.loads(text) if fmt == "json" else yaml.safe_load(text)
-    except json.JSONDecodeError as err:
-        raise TaskDefinitionError(f"not valid JSON: {err}", source=source) from None
-    except yaml.YAMLError as err:
-        raise TaskDefinitionError(f"not valid YAML: {err}", source=source) from None
+    except (json.JSONDecodeError, yaml.YAMLError) as err:
+        raise TaskDefinitionError(f"not valid {what}: {_one_line(err)}", source=source) from None
+    except RecursionError:
+        raise TaskDefinitionError(
+            f"not readable {what}: nested too deeply to parse (a task nests at most "
+            f"{MAX_DEPTH} levels of nodes)",
+            source=source,
+        ) from None
+    except ValueError as err:  # a scalar the loader cannot build: a 5000-digit int, 2020-13-45
+        raise TaskDefinitionError(
+            f"not readable {what}: a value cannot be read ({_one_line(err)})", source=source
+        ) from None
     return parse_definition(data, source=source)
 
 
@@ -62,10 +78,45 @@ def load_definition(path: str | os.PathLike[str]) -> TaskDefinition:
             f"unknown file type {file.suffix!r}: expected one of {sorted(SUFFIXES)}",
             source=str(file),
         )
-    return parse_text(file.read_text(encoding="utf-8"), fmt, source=str(file))
+    try:
+        text = file.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise TaskDefinitionError(
+            f"not UTF-8 text: byte {err.start} cannot be decoded ({err.reason})", source=str(file)
+        ) from None
+    except ValueError as err:  # a path with a NUL byte
+        raise TaskDefinitionError(f"not a usable path: {err}", source=repr(str(file))) from None
+    return parse_text(text, fmt, source=str(file))
 
 
-def _parse_task(data: object, source: str | None) -> TaskDefinition:
+def _one_line(err: Exception) -> str:
+    """A parser's message on one line (PyYAML's span several, with a caret under the text)."""
+    if isinstance(err, yaml.MarkedYAMLError):
+        parts = [err.context, err.problem]
+        mark = err.problem_mark or err.context_mark
+        where = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
+        text = "; ".join(part for part in parts if part) or type(err).__name__
+        return " ".join(f"{text}{where}".split())
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+class _Budget:
+    """Nodes parsed so far, against :data:`MAX_NODES`."""
+
+    def __init__(self) -> None:
+        self.nodes = 0
+
+    def take(self, where: str) -> None:
+        self.nodes += 1
+        if self.nodes > MAX_NODES:
+            raise TaskDefinitionError(
+                f"more than {MAX_NODES} nodes (counting each YAML alias as the subtree it "
+                "repeats): a task has at most that many",
+                where=where,
+            )
+
+
+def _parse_task(data: object, source: str | None, budget: _Budget) -> TaskDefinition:
     if not isinstance(data, Mapping):
         raise TaskDefinitionError(
             f"a task definition must be a mapping with keys {list(TASK_KEYS)}, "
@@ -81,11 +132,17 @@ def _parse_task(data: object, source: str | None) -> TaskDefinition:
         description = ""
     if not isinstance(description, str):
         raise TaskDefinitionError(f"'description' must be a string, got {description!r}")
-    root = _parse_node(data["root"], "root")
+    root = _parse_node(data["root"], "root", budget, 1)
     return TaskDefinition(name=data["name"], root=root, description=description, source=source)
 
 
-def _parse_node(raw: object, where: str) -> NodeSpec:
+def _parse_node(raw: object, where: str, budget: _Budget, depth: int) -> NodeSpec:
+    if depth > MAX_DEPTH:
+        raise TaskDefinitionError(
+            f"nodes nested more than {MAX_DEPTH} levels deep: a task has at most that many",
+            where=where,
+        )
+    budget.take(where)
     if not isinstance(raw, Mapping):
         raise TaskDefinitionError(
             f"a node must be a mapping with at least 'id' and 'kind', got {type(raw).__name__}",
@@ -104,7 +161,7 @@ def _parse_node(raw: object, where: str) -> NodeSpec:
             skill=_optional_str(raw, "skill", default=None),
             preconditions=tuple(_optional_list(raw, "preconditions")),
             children=tuple(
-                _parse_node(child, f"{where}.children[{i}]")
+                _parse_node(child, f"{where}.children[{i}]", budget, depth + 1)
                 for i, child in enumerate(_optional_list(raw, "children"))
             ),
         )

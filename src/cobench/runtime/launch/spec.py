@@ -39,10 +39,28 @@ from cobench.validation import is_finite_number
 KindCheck = Callable[[Sequence[str]], None]
 """Checks a ``kind`` node's ``args``: ``ValueError`` saying what is wrong with them."""
 
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")  # whole names only: fullmatch
+_ENV_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _TOP_KEYS = ("nodes", "endpoint", "token", "stop_timeout", "backoff")
 _NODE_KEYS = ("name", "kind", "command", "args", "restart", "max_restarts", "env")
 _BACKOFF_KEYS = ("initial", "maximum", "reset_after", "report_after")
+
+
+def _finite(value: Any) -> bool:
+    """A finite number of seconds, not a bool; False for an int too large for a float."""
+    try:
+        return is_finite_number(value) and math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)``, cut to a readable length for a message."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int of more digits than Python writes out
+        return f"an int of more than {sys.get_int_max_str_digits()} digits"
+    return text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
 
 
 class LaunchError(ValueError):
@@ -81,9 +99,11 @@ class Backoff:
         for name in ("initial", "maximum", "reset_after"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise LaunchError(f"backoff.{name} must be a number of seconds, got {value!r}")
-            if not (math.isfinite(value) and value > 0):
-                raise LaunchError(f"backoff.{name} must be > 0 s, got {value!r}")
+                raise LaunchError(
+                    f"backoff.{name} must be a number of seconds, got {_shown(value)}"
+                )
+            if not (_finite(value) and value > 0):
+                raise LaunchError(f"backoff.{name} must be > 0 s, got {_shown(value)}")
         if self.maximum < self.initial:
             raise LaunchError(
                 f"backoff.maximum ({self.maximum}) must be at least backoff.initial "
@@ -91,7 +111,7 @@ class Backoff:
             )
         count = self.report_after
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise LaunchError(f"backoff.report_after must be an int >= 1, got {count!r}")
+            raise LaunchError(f"backoff.report_after must be an int >= 1, got {_shown(count)}")
 
     def delay(self, failures: int) -> float:
         """Seconds to wait before the restart that follows ``failures`` quick exits (>= 1)."""
@@ -161,20 +181,35 @@ def load_launch(
     import yaml
 
     path = Path(name_or_path)
-    if path.is_file():
-        text, source = path.read_text(), str(path)
-    elif _NAME.match(str(name_or_path)) and str(name_or_path) in shipped_launch_files():
+    try:
+        is_file = path.is_file()
+    except (OSError, ValueError):  # a name too long for a path, a NUL byte
+        is_file = False
+    if is_file:
+        try:
+            text, source = path.read_text(encoding="utf-8"), str(path)
+        except UnicodeDecodeError as error:
+            raise LaunchError(
+                f"{path}: not UTF-8 text: byte {error.start} cannot be decoded ({error.reason})"
+            ) from None
+    elif _NAME.fullmatch(str(name_or_path)) and str(name_or_path) in shipped_launch_files():
         entry = resources.files("cobench.data").joinpath("launch", f"{name_or_path}.yaml")
         text, source = entry.read_text(), f"{name_or_path} (shipped)"
     else:
         raise LaunchError(
-            f"no launch file at {str(name_or_path)!r} (shipped ones: "
+            f"no launch file at {_shown(str(name_or_path))} (shipped ones: "
             f"{', '.join(shipped_launch_files())})"
         )
     try:
         document = yaml.safe_load(text)
     except yaml.YAMLError as error:
-        raise LaunchError(f"{source}: not valid YAML: {error}") from None
+        raise LaunchError(f"{source}: not valid YAML: {_yaml_problem(error)}") from None
+    except RecursionError:
+        raise LaunchError(f"{source}: not readable YAML: nested too deeply to parse") from None
+    except ValueError as error:  # a scalar PyYAML cannot build: a 5000-digit int, 2020-13-45
+        raise LaunchError(
+            f"{source}: not readable YAML: a value cannot be read ({error})"
+        ) from None
     return parse_launch(document, kinds=kinds, source=source, token=token)
 
 
@@ -204,7 +239,7 @@ def parse_launch(
     except EndpointError as error:
         raise LaunchError(f"{source}: {error}") from None
     stop_timeout = document.get("stop_timeout", 5.0)
-    if not (is_finite_number(stop_timeout) and stop_timeout > 0):
+    if not (_finite(stop_timeout) and stop_timeout > 0):
         raise LaunchError(f"{source}: 'stop_timeout' must be a number of seconds > 0")
     backoff_doc = document.get("backoff", {})
     if not isinstance(backoff_doc, dict):
@@ -239,6 +274,20 @@ def _kind(value: Any) -> str:
     return "nothing" if value is None else type(value).__name__
 
 
+def _yaml_problem(error: Exception) -> str:
+    """PyYAML's message on one line, with where in the file (its own spans several)."""
+    import yaml
+
+    if isinstance(error, yaml.MarkedYAMLError):
+        text = "; ".join(part for part in (error.context, error.problem) if part)
+        mark = error.problem_mark or error.context_mark
+        if mark is not None:
+            text += f" at line {mark.line + 1} column {mark.column + 1}"
+    else:
+        text = str(error)
+    return " ".join(text.split()) or type(error).__name__
+
+
 def _unknown(mapping: dict[Any, Any], allowed: Sequence[str], where: str) -> None:
     unknown = sorted(str(key) for key in mapping if key not in allowed)
     if unknown:
@@ -251,9 +300,21 @@ def _strings(value: Any, where: str) -> list[str]:
     out = []
     for item in value:
         if isinstance(item, bool) or not isinstance(item, str | int | float):
-            raise LaunchError(f"{where} must be a list of strings, got an item {item!r}")
-        out.append(str(item))
+            raise LaunchError(f"{where} must be a list of strings, got an item {_shown(item)}")
+        out.append(_text(item, where))
     return out
+
+
+def _text(item: str | int | float, where: str) -> str:
+    """A string, or a number written as one; a string with a NUL byte cannot be an argument
+    or a variable's value, and an int of thousands of digits is not written out."""
+    try:
+        text = str(item)
+    except ValueError:  # more digits than Python writes out
+        raise LaunchError(f"{where}: {_shown(item)} is too long to be an argument") from None
+    if "\x00" in text:
+        raise LaunchError(f"{where}: {_shown(text)} holds a NUL byte")
+    return text
 
 
 def _node(
@@ -263,18 +324,19 @@ def _node(
     if not isinstance(raw, dict):
         raise LaunchError(f"{where}: expected a mapping with 'name' and 'kind' or 'command'")
     name = raw.get("name")
-    if not isinstance(name, str) or not _NAME.match(name):
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise LaunchError(
-            f"{where}: 'name' must be 1-64 letters, digits, '_', '.' or '-', got {name!r}"
+            f"{where}: 'name' must be 1-64 letters, digits, '_', '.' or '-', got {_shown(name)}"
         )
     where = f"{source}: node {name!r}"
     _unknown(raw, _NODE_KEYS, where)
     restart_raw = raw.get("restart", Restart.ON_FAILURE.value)
     try:
         restart = Restart(restart_raw)
-    except ValueError:
+    except (ValueError, TypeError):  # not a value, or unhashable
         raise LaunchError(
-            f"{where}: 'restart' must be one of {[r.value for r in Restart]}, got {restart_raw!r}"
+            f"{where}: 'restart' must be one of {[r.value for r in Restart]}, got "
+            f"{_shown(restart_raw)}"
         ) from None
     max_restarts = raw.get("max_restarts")
     if max_restarts is not None and (
@@ -282,18 +344,18 @@ def _node(
     ):
         raise LaunchError(
             f"{where}: 'max_restarts' must be a whole number >= 0 (or left out: no limit), "
-            f"got {max_restarts!r}"
+            f"got {_shown(max_restarts)}"
         )
     env_raw = raw.get("env", {})
     if not isinstance(env_raw, dict):
         raise LaunchError(f"{where}: 'env' must be a mapping of names to values")
     env: dict[str, str] = {}
     for key, value in env_raw.items():
-        if not isinstance(key, str) or not re.match(r"^[A-Za-z_][A-Za-z0-9_]*$", key):
-            raise LaunchError(f"{where}: env name {key!r} is not a valid variable name")
+        if not isinstance(key, str) or not _ENV_NAME.fullmatch(key):
+            raise LaunchError(f"{where}: env name {_shown(key)} is not a valid variable name")
         if isinstance(value, bool) or not isinstance(value, str | int | float):
-            raise LaunchError(f"{where}: env {key} must be a string or number, got {value!r}")
-        env[key] = str(value)
+            raise LaunchError(f"{where}: env {key} must be a string or number, got {_shown(value)}")
+        env[key] = _text(value, f"{where}: env {key}")
     has_kind, has_command = "kind" in raw, "command" in raw
     if has_kind == has_command:
         raise LaunchError(f"{where}: give either 'kind' (with 'args') or 'command', not both")
@@ -308,11 +370,12 @@ def _node(
     kind = raw["kind"]
     args = _strings(raw.get("args", []), f"{where}: 'args'")
     if not isinstance(kind, str) or kind not in kinds:
-        raise LaunchError(f"{where}: unknown kind {kind!r}; the kinds are {list(kinds)}")
+        raise LaunchError(f"{where}: unknown kind {_shown(kind)}; the kinds are {list(kinds)}")
     try:
         kinds[kind](args)
     except ValueError as error:
-        raise LaunchError(f"{where}: bad args for kind {kind}: {error}") from None
+        reason = " ".join(str(error).split())
+        raise LaunchError(f"{where}: bad args for kind {kind}: {reason}") from None
     argv = kind_command(kind, args, endpoint)
     return NodeSpec(name, argv, restart, env, kind, max_restarts)
 

@@ -41,7 +41,7 @@ import msgspec
 
 from cobench.runtime.auth import check_key
 from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus, Subscription
-from cobench.runtime.codec import MAX_MESSAGE_BYTES, MessageError, decode, encode
+from cobench.runtime.codec import MAX_DEPTH, MAX_MESSAGE_BYTES, MessageError, decode, encode
 from cobench.runtime.names import check_name
 from cobench.runtime.rosbridge.messages import (
     CLIENT_TOPICS,
@@ -113,10 +113,12 @@ GOING_AWAY = 1001
 
 
 class _Refused(Exception):
-    """A client message that cannot be carried out: its text says what and what is expected."""
+    """A client message that cannot be carried out: its text says what and what is expected,
+    on one line (a line break quoted from the client, say in a key named in a schema error,
+    is written ``\\n``)."""
 
     def __init__(self, message: str, *, level: str = "error") -> None:
-        super().__init__(message)
+        super().__init__(message.replace("\r", "\\r").replace("\n", "\\n"))
         self.level = level
 
 
@@ -316,7 +318,11 @@ class RosbridgeGateway:
                     "binary WebSocket frames are not supported: send rosbridge JSON as text"
                 )
             try:
-                message = decode(data.encode("utf-8"), max_bytes=self.max_message_bytes)
+                text = data.encode("utf-8")
+            except UnicodeEncodeError as error:  # a lone surrogate: no WebSocket text has one
+                raise _Refused(f"the message is not valid UTF-8 text: {error.reason}") from None
+            try:
+                message = decode(text, max_bytes=self.max_message_bytes, max_depth=MAX_DEPTH)
             except MessageError as error:
                 raise _Refused(
                     f"{error}; expected a JSON object such as "
@@ -328,19 +334,21 @@ class RosbridgeGateway:
             if raw_id is not None and (
                 not isinstance(raw_id, str | int) or isinstance(raw_id, bool)
             ):
-                raise _Refused(f"'id' must be a string or an integer, got {raw_id!r}")
+                raise _Refused(f"'id' must be a string or an integer, got {_shown(raw_id)}")
             request_id = raw_id
             op = message.get("op")
             handler = self._ops.get(op) if isinstance(op, str) else None
             if handler is None:
-                what = "has no 'op'" if op is None else f"has an unknown op {op!r}"
+                what = "has no 'op'" if op is None else f"has an unknown op {_shown(op)}"
                 raise _Refused(f"the message {what}; expected one of {', '.join(OPS)}")
             handler(session, message, request_id)
         except _Refused as refusal:
             self._status(session, refusal.level, str(refusal), request_id)
         except Exception as error:  # a message we did not foresee: say so, keep the connection
             log.exception("rosbridge: could not handle a message from %s", session.peer)
-            self._status(session, "error", f"the message could not be handled: {error}", request_id)
+            self._status(
+                session, "error", f"the message could not be handled: {_line(error)}", request_id
+            )
 
     def _status(self, session: ClientSession, level: str, text: str, request_id: RequestId) -> None:
         if STATUS_LEVELS[level] < session.status_level:
@@ -361,7 +369,7 @@ class RosbridgeGateway:
         compression = message.get("compression")
         if compression not in (None, "none"):
             raise _Refused(
-                f"subscribe: compression {compression!r} is not supported; use 'none' "
+                f"subscribe: compression {_shown(compression)} is not supported; use 'none' "
                 "(messages are JSON text)"
             )
         sub = session.subscriptions.get(topic)
@@ -391,25 +399,22 @@ class RosbridgeGateway:
         topic = _text(message, "topic", "unsubscribe", "the topic subscribed to")
         sub = session.subscriptions.get(topic)
         if sub is None:
-            raise _Refused(f"unsubscribe: not subscribed to {topic!r}", level="warning")
+            raise _Refused(f"unsubscribe: not subscribed to {_shown(topic)}", level="warning")
         if rid is None:
             self._drop_subscription(session, topic)
         elif rid not in sub.ids:
             raise _Refused(
-                f"unsubscribe: no subscription to {topic} has id {rid!r}", level="warning"
+                f"unsubscribe: no subscription to {topic} has id {_shown(rid)}", level="warning"
             )
         elif sub.remove(rid):
             self._drop_subscription(session, topic)
 
     def _bridged(self, topic: str, op: str) -> TopicSpec:
-        try:
-            check_name(topic)
-        except ValueError as error:
-            raise _Refused(f"{op}: {error}") from None
+        _check_name(topic, op)
         spec = find_topic(self.topics, topic)
         if spec is None:
             known = ", ".join(spec.label for spec in self.topics)
-            raise _Refused(f"{op}: unknown topic {topic!r}; the topics bridged are {known}")
+            raise _Refused(f"{op}: unknown topic {_shown(topic)}; the topics bridged are {known}")
         return spec
 
     def _add_route(self, session: ClientSession, sub: TopicSubscription) -> None:
@@ -469,15 +474,12 @@ class RosbridgeGateway:
     # -- advertise / unadvertise / publish ----------------------------------------------
 
     def _client_topic(self, topic: str, op: str) -> TopicSpec:
-        try:
-            check_name(topic)
-        except ValueError as error:
-            raise _Refused(f"{op}: {error}") from None
+        _check_name(topic, op)
         spec = find_topic(self.client_topics, topic)
         if spec is None:
             allowed = ", ".join(spec.label for spec in self.client_topics) or "none"
             raise _Refused(
-                f"{op}: clients may not publish to {topic!r}; the topics open to clients are "
+                f"{op}: clients may not publish to {_shown(topic)}; the topics open to clients are "
                 f"{allowed}"
             )
         return spec
@@ -495,7 +497,7 @@ class RosbridgeGateway:
         topic = _text(message, "topic", "unadvertise", "the topic advertised")
         ids = session.advertised.get(topic)
         if ids is None:
-            raise _Refused(f"unadvertise: {topic!r} is not advertised", level="warning")
+            raise _Refused(f"unadvertise: {_shown(topic)} is not advertised", level="warning")
         ids.discard(rid)
         if rid is None or not ids:
             del session.advertised[topic]
@@ -542,8 +544,8 @@ class RosbridgeGateway:
         try:
             if service not in self.services:
                 raise _Refused(
-                    f"call_service: unknown service {service!r}; the services open to clients "
-                    f"are {', '.join(self.services) or 'none'}"
+                    f"call_service: unknown service {_shown(service)}; the services open to "
+                    f"clients are {', '.join(self.services) or 'none'}"
                 )
             args = message.get("args")
             args = {} if args is None else args
@@ -576,7 +578,7 @@ class RosbridgeGateway:
             allowed = ", ".join(repr(a) for a in sorted(keys)) or "none"
             raise _Refused(
                 f"call_service {ADJUST}: clients of this gateway may not act as agent "
-                f"{agent!r}; the agents they may act as are {allowed}"
+                f"{_shown(agent)}; the agents they may act as are {allowed}"
             )
         try:
             request = msgspec.convert({**args, "issued": None, "mac": None}, AdjustRequest)
@@ -610,9 +612,9 @@ class RosbridgeGateway:
 
     def _set_level(self, session: ClientSession, message: dict[str, Any], rid: RequestId) -> None:
         level = message.get("level")
-        if level not in STATUS_LEVELS:
+        if not isinstance(level, str) or level not in STATUS_LEVELS:  # a list is unhashable
             raise _Refused(
-                f"set_level: 'level' must be one of {', '.join(STATUS_LEVELS)}, got {level!r}"
+                f"set_level: 'level' must be one of {', '.join(STATUS_LEVELS)}, got {_shown(level)}"
             )
         session.status_level = STATUS_LEVELS[level]
 
@@ -632,7 +634,7 @@ def _service_response(service: str, values: Any, result: bool, rid: RequestId) -
 def _text(message: dict[str, Any], field: str, op: str, expected: str) -> str:
     value = message.get(field)
     if not isinstance(value, str) or not value:
-        got = "nothing" if value is None else repr(value)
+        got = "nothing" if value is None else _shown(value)
         raise _Refused(f"{op} needs '{field}': {expected}, got {got}")
     return value
 
@@ -647,7 +649,8 @@ def _count(message: dict[str, Any], field: str, op: str, unit: str) -> int:
         return 0
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_COUNT:
         raise _Refused(
-            f"{op}: '{field}' must be a whole number of {unit} in [0, {MAX_COUNT}], got {value!r}"
+            f"{op}: '{field}' must be a whole number of {unit} in [0, {MAX_COUNT}], got "
+            f"{_shown(value)}"
         )
     return value
 
@@ -659,4 +662,37 @@ def _check_type(message: dict[str, Any], spec: TopicSpec, topic: str, *, require
             raise _Refused(f"{message.get('op')} {topic} needs 'type': {spec.type}")
         return
     if not isinstance(given, str) or canonical_type(given) != canonical_type(spec.type):
-        raise _Refused(f"topic {topic} carries {spec.type}, not {given!r}")
+        raise _Refused(f"topic {topic} carries {spec.type}, not {_shown(given)}")
+
+
+_SHOWN = 80
+"""Characters of a client's value quoted back in a refusal."""
+
+
+def _shown(value: object) -> str:
+    """``repr(value)`` for a refusal, cut to a readable length: a client that sent a megabyte
+    of topic name gets told what was wrong, not its megabyte back."""
+    text = repr(value)
+    if len(text) <= _SHOWN:
+        return text
+    return f"{text[: _SHOWN - 20]}... ({len(text)} characters)"
+
+
+def _line(error: BaseException) -> str:
+    """An exception's text on one line (a status is one line)."""
+    return " ".join(str(error).split()) or type(error).__name__
+
+
+def _check_name(name: str, op: str) -> None:
+    """Refuse a name that is not a topic name, a trailing newline included (which the
+    ``$``-anchored pattern of ``check_name`` lets through)."""
+    try:
+        check_name(name)
+        ok = name == name.rstrip()
+    except ValueError:
+        ok = False
+    if not ok:
+        raise _Refused(
+            f"{op}: topic names look like '/task_tree/state' (slash-separated words of letters, "
+            f"digits and '_', each not starting with a digit), got {_shown(name)}"
+        )
