@@ -10,6 +10,7 @@ pure, so a faithful recording reproduces every decision exactly.
 from __future__ import annotations
 
 import importlib
+import struct
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -128,10 +129,29 @@ def _mcap_reader() -> Any:
         ) from error
 
 
+def _corruption_errors() -> tuple[type[BaseException], ...]:
+    """What mcap's reader lets out of a file cut short or with bytes changed: a record too
+    short to unpack, a length or an id that points nowhere or at a huge allocation, a chunk
+    that does not decompress."""
+    errors: list[type[BaseException]] = [struct.error, KeyError, IndexError, OverflowError]
+    errors.append(MemoryError)  # a corrupted length asks for more bytes than there are
+    try:
+        import zstandard
+    except ImportError:  # pragma: no cover - a dependency of mcap's zstd support
+        pass
+    else:
+        errors.append(zstandard.ZstdError)
+    return tuple(errors)
+
+
+_CORRUPTION = _corruption_errors()
+
+
 def iter_topic(path: str | Path, topic: str) -> Iterator[bytes]:
     """The payloads of ``topic`` in the MCAP file at ``path``, in the order they were written.
 
-    ``RecordingReadError`` if the file is missing or is not a readable MCAP file.
+    ``RecordingReadError`` if the file is missing or is not a readable MCAP file: not MCAP,
+    cut short (a recording killed before it was closed) or with bytes changed.
     """
     source = Path(path)
     if not source.exists():
@@ -150,7 +170,7 @@ def iter_topic(path: str | Path, topic: str) -> Iterator[bytes]:
             messages = reader.iter_messages(topics=[topic], log_time_order=False)
             for _schema, _channel, message in messages:
                 yield bytes(message.data)
-        except (McapError, EOFError, ValueError, OSError) as error:
+        except (McapError, EOFError, ValueError, OSError, *_CORRUPTION) as error:
             raise RecordingReadError(
                 f"{source} is not a complete MCAP file ({type(error).__name__}: {error}); "
                 "was the recording stopped before it was closed?"
