@@ -34,6 +34,15 @@ def add_arguments(demo: argparse.ArgumentParser) -> None:
     demo.add_argument(
         "--rosbridge-port", type=int, default=9090, help="the rosbridge port (default 9090)"
     )
+    demo.add_argument(
+        "--foxglove",
+        type=int,
+        nargs="?",
+        const=8765,
+        metavar="PORT",
+        help="also serve the live episode to Foxglove (its WebSocket protocol, on loopback) at "
+        "ws://127.0.0.1:PORT (default 8765): every recorded channel and the 3-D scene",
+    )
     demo.add_argument("--headless", action="store_true", help="do not open a browser")
     demo.add_argument(
         "--task", type=Path, help="a task definition: the tablet alone, without a simulation"
@@ -80,6 +89,7 @@ def run_demo(args: argparse.Namespace) -> int:
             participant=args.participant,
             study=args.study,
             max_time=args.max_time,
+            foxglove_port=args.foxglove,
         )
     except ValueError as error:
         print(f"cobench demo: {error}", file=sys.stderr)
@@ -96,6 +106,8 @@ def run_demo(args: argparse.Namespace) -> int:
             what = "the tablet" if options.task else f"{options.realtime.scenario} ({options.mode})"
             print(f"cobench demo: {what} at {server.url}", flush=True)
             print(f"cobench demo: rosbridge at {server.rosbridge_url}", flush=True)
+            if server.foxglove is not None:
+                print(f"cobench demo: Foxglove at {server.foxglove.url}", flush=True)
             if server.session is not None:
                 print(
                     f"cobench demo: participant {server.session.participant}, session "

@@ -3,10 +3,10 @@
 Kinds: ``taskmanager`` (the task tree manager, as ``cobench taskmanager``), ``social-force``
 (hand positions in, ``/social_force/<agent>`` out), ``hand-tracker`` (point clouds from an MCAP
 recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the rosbridge
-WebSocket gateway onto the bus), ``planner`` (hand samples and the task tree in,
-``/planner/decision`` out), and a scenario's two halves, ``sim`` (the workbench and the
-scripted human; the clock) and ``executive`` (the robot's executive, stepped by ``sim``): see
-``cobench.scenarios.distributed``.
+WebSocket gateway onto the bus), ``foxglove`` (the bus live in Foxglove), ``planner`` (hand
+samples and the task tree in, ``/planner/decision`` out), and a scenario's two halves, ``sim``
+(the workbench and the scripted human; the clock) and ``executive`` (the robot's executive,
+stepped by ``sim``): see ``cobench.scenarios.distributed``.
 
 Every node joins the bus the same way. ``--listen`` (repeatable) is where it accepts
 connections: by default an ephemeral loopback port, so that peers told about it (Zenoh's gossip)
@@ -143,6 +143,20 @@ def configure(
     )
     bus_arguments(gateway)
     gateway.set_defaults(handler=run_gateway)
+
+    foxglove = kinds.add_parser(
+        "foxglove",
+        help="the bus live in Foxglove: its topics and the workbench's 3-D scene",
+        description="Serves the Foxglove WebSocket protocol at ws://HOST:PORT with the "
+        "channels a recording holds (typed ones in CDR with their ros2msg schemas, the others "
+        "as JSON) and /workbench/scene, the workbench as a 3-D scene. Open Foxglove, choose "
+        "'Open connection', 'Foxglove WebSocket', and enter the URL. Loopback only: the "
+        "protocol has no authentication (use an SSH tunnel from elsewhere).",
+    )
+    foxglove.add_argument("--host", default="127.0.0.1", help="WebSocket address (loopback)")
+    foxglove.add_argument("--port", type=int, default=8765, help="WebSocket port (8765)")
+    bus_arguments(foxglove)
+    foxglove.set_defaults(handler=run_foxglove)
 
     planner = kinds.add_parser(
         "planner",
@@ -310,6 +324,14 @@ def run_gateway(args: argparse.Namespace) -> int:
         bus=bus_options(args),
     )
     return gateway.run_gateway(options)
+
+
+def run_foxglove(args: argparse.Namespace) -> int:
+    """``cobench node foxglove``."""
+    from cobench.runtime.nodes.kinds import foxglove
+
+    options = foxglove.FoxgloveOptions(host=args.host, port=args.port, bus=bus_options(args))
+    return foxglove.run_foxglove(options)
 
 
 def run_planner(args: argparse.Namespace) -> int:

@@ -67,6 +67,8 @@ class DemoOptions:
             episode starts once they agree on the consent screen; the session is kept with
             the study's data (``cobench.apps.experiments.participants``).
         max_time: simulated seconds the episode may last.
+        foxglove_port: serve the bus live to Foxglove on this port (0: any free one; None:
+            not at all): :class:`~cobench.runtime.foxglove.FoxgloveBridge`.
     """
 
     mode: str = "peer"
@@ -84,11 +86,14 @@ class DemoOptions:
     participant: str | None = None
     study: str | None = None
     max_time: float = 600.0
+    foxglove_port: int | None = None
     realtime: RealTimeOptions = field(init=False)
 
     def __post_init__(self) -> None:
-        for name in ("port", "rosbridge_port"):
+        for name in ("port", "rosbridge_port", "foxglove_port"):
             value = getattr(self, name)
+            if name == "foxglove_port" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 65535:
                 raise ValueError(f"{name} must be a port number (0-65535), got {value!r}")
         options = RealTimeOptions(
@@ -144,6 +149,8 @@ class DemoServer:
         self._ui_port = 0
         self._ui_socket: socket.socket | None = None
         self.rosbridge: Any = None
+        self.foxglove: Any = None
+        """The Foxglove bridge, with ``foxglove_port`` (its ``url``)."""
         self.training: Any = None
         self.session: Any = None
         """The participant's session, when a study's participant is the hand."""
@@ -198,6 +205,11 @@ class DemoServer:
             socket_send_buffer=SEND_BUFFER,
             allowed_origins=(f"http://{HOST}:{self._ui_port}", f"http://localhost:{self._ui_port}"),
         ).start()
+        if options.foxglove_port is not None:
+            from cobench.runtime.foxglove import FoxgloveBridge
+
+            self.foxglove = FoxgloveBridge(self.bus, host=HOST, port=options.foxglove_port)
+            self.foxglove.start()
         library = default_library() if options.library is None else SkillLibrary(options.library)
         self.training = TrainingService(self.bus, library)
         if options.task is not None:
@@ -279,6 +291,7 @@ class DemoServer:
             ("the task store", self._store, "close"),
             ("the training service", self.training, "close"),
             ("the rosbridge server", self.rosbridge, "stop"),
+            ("the Foxglove bridge", self.foxglove, "stop"),
             *(("the gateway", gateway, "close") for gateway in reversed(self._parts)),
             ("the bus", self.bus, "close"),
         ):
@@ -292,6 +305,7 @@ class DemoServer:
         if self.session is not None:
             self.session.finish()  # the recording kept with consent, removed without
         self.realtime = self.manager = self._store = self.training = self.rosbridge = None
+        self.foxglove = None
         self._parts = []
 
     def _stop_ui(self) -> None:

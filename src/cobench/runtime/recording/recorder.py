@@ -44,7 +44,7 @@ from cobench.runtime.bus import Bus, Subscription
 from cobench.runtime.codec import MessageError
 from cobench.runtime.names import check_name
 from cobench.runtime.recording.rostypes import RosType
-from cobench.runtime.recording.topics import ROS_TYPES
+from cobench.runtime.recording.topics import ROS_TYPES, json_schema, json_schema_name
 
 log = logging.getLogger(__name__)
 
@@ -225,7 +225,7 @@ class McapRecorder:
                 schema = 0
                 if json_schemas:
                     schema = writer.register_schema(
-                        "cobench" + name.replace("/", "."), "jsonschema", _json_schema(name)
+                        json_schema_name(name), "jsonschema", json_schema(name)
                     )
                 channel = writer.register_channel(name, "json", schema)
             self._channels[name] = (channel, ros_type)
@@ -351,14 +351,3 @@ class McapRecorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _json_schema(topic: str) -> bytes:
-    """A minimal JSON schema: an object (what every cobench topic carries)."""
-    return msgspec.json.encode(
-        {
-            "$schema": "https://json-schema.org/draft/2020-12/schema",
-            "title": topic,
-            "type": "object",
-        }
-    )

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import msgspec
+
 from cobench.runtime.nodes.messages import HAND_TOPIC
 from cobench.runtime.recording.rostypes import (
     DECISION_TYPE,
@@ -110,3 +112,19 @@ never dropped."""
 def is_lossy(topic: str) -> bool:
     """Whether a live recorder may drop from ``topic`` (a visual stream, any agent's force)."""
     return topic in LOSSY_TOPICS or topic.startswith("/social_force/")
+
+
+def json_schema_name(topic: str) -> str:
+    """The schema name of a JSON channel: ``cobench.workbench.state`` for ``/workbench/state``."""
+    return "cobench" + topic.replace("/", ".")
+
+
+def json_schema(topic: str) -> bytes:
+    """A minimal JSON schema for a JSON channel: an object (what every cobench topic carries)."""
+    return msgspec.json.encode(
+        {
+            "$schema": "https://json-schema.org/draft/2020-12/schema",
+            "title": topic,
+            "type": "object",
+        }
+    )
