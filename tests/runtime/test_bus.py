@@ -261,6 +261,7 @@ def test_handler_may_reply_later_from_another_thread(pair: Pair) -> None:
 def test_a_request_can_be_answered_only_once(pair: Pair) -> None:
     service = unique("twice")
     errors: list[Exception] = []
+    handled = threading.Event()
 
     def handler(request: bytes, reply: Reply) -> None:
         reply(b"first")
@@ -268,10 +269,13 @@ def test_a_request_can_be_answered_only_once(pair: Pair) -> None:
             reply(b"second")
         except RuntimeError as error:
             errors.append(error)
+        handled.set()
 
     pair.server.serve(service, handler)
     pair.sync()
     assert pair.client.call(service, b"", timeout=DEADLINE) == b"first"
+    # over Zenoh the reply can arrive before the server's thread tries the second one
+    assert handled.wait(DEADLINE)
     assert len(errors) == 1
     assert "twice" in str(errors[0])
 
