@@ -6,6 +6,9 @@ Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_socialforce.py``.
 from __future__ import annotations
 
 import math
+import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -61,6 +64,74 @@ def bench_value(ellipse: object) -> None:
         f"{t_naive / t_value:.0f}x faster",
         f"loop extrapolated to 1e6 points: {t_naive:.2f} s (from {sample.shape[0]} points)",
     )
+
+
+BUSY_LOOP = "while True: pass"
+
+
+def bench_under_load(ellipse: object, repeat: int = 81) -> None:
+    """Ellipse.value on 1e6 points with 0, 1 and 2 other CPU-bound processes: the kernel as
+    shipped (threads up to the free cores), numba's whole pool regardless of load (what it
+    did before), and one thread, each against a numpy.copy in the same conditions. The four
+    are timed in turn, call by call and in a rotating order, so that the load's drift and
+    what the call before left in the caches fall on all of them alike."""
+    if not have_jit():
+        return
+    import numba
+
+    from cobench.socialforce import _kernels
+
+    rng = np.random.default_rng(0)
+    points = rng.uniform((-0.915, -0.381), (0.915, 0.381), size=(N_POINTS, 2))
+    shipped = _kernels.free_cores
+    pool = numba.get_num_threads()
+
+    def value() -> None:
+        ellipse.value(points)  # type: ignore[attr-defined]
+
+    def whole_pool() -> None:
+        _kernels.free_cores = lambda: None  # type: ignore[assignment]
+        try:
+            value()
+        finally:
+            _kernels.free_cores = shipped
+
+    def one_thread() -> None:
+        numba.set_num_threads(1)
+        try:
+            value()
+        finally:
+            numba.set_num_threads(pool)
+
+    variants = {"copy": lambda: np.copy(points), "shipped": value, "pool": whole_pool}
+    variants["one"] = one_thread
+    for busy in (0, 1, 2):
+        others = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP]) for _ in range(busy)]
+        samples: dict[str, list[float]] = {name: [] for name in variants}
+        try:
+            time.sleep(0.5)  # the busy processes running, the load estimate caught up
+            order = list(variants.items())
+            for run in range(repeat + 3):
+                for name, call in order[run % 4 :] + order[: run % 4]:  # none always first
+                    start = time.perf_counter()
+                    call()
+                    if run >= 3:
+                        samples[name].append(time.perf_counter() - start)
+        finally:
+            for other in others:
+                other.kill()
+                other.wait()
+        t = {name: statistics.median(values) for name, values in samples.items()}
+        ratio, single = t["shipped"] / t["copy"], t["one"] / t["copy"]
+        target = "<= 0.7x copy" if busy == 0 else "<= 1.1x one thread"
+        report(
+            f"  under {busy} busy process(es)",
+            f"{ratio:.2f}x copy",
+            f"whole pool {t['pool'] / t['copy']:.2f}x, one thread {single:.2f}x "
+            f"(copy {t['copy'] * 1e3:.2f} ms)",
+            target,
+            ratio <= 0.7 if busy == 0 else ratio <= 1.1 * single,
+        )
 
 
 def bench_rasterize(ellipse: object) -> None:
@@ -119,6 +190,7 @@ def main() -> None:
     print(f"social force benchmarks (compiled kernels: {'numba' if have_jit() else 'absent'})")
     ellipse = hand_ellipse()
     bench_value(ellipse)
+    bench_under_load(ellipse)
     bench_rasterize(ellipse)
     bench_streaming()
 

@@ -5,27 +5,58 @@ of the transform that maps the unit circle onto the ellipse) and ``f`` the fallo
 million points this is memory bound, so the 2-D kernel is written to be vectorised by LLVM:
 one pass over the points, no branches, and a running sum of ``r²·0`` that becomes NaN exactly
 when some point holds NaN or infinity (so bad input is reported without a second pass). Blocks
-of points run on numba's thread pool. numba compiles on first use and caches the machine code
-on disk, so later processes start quickly. Without numba the numpy reference is used (about an
+of points run on numba's thread pool, with no more threads than the cores other processes
+leave free (:mod:`._cores`): a thread waiting for a busy core would hold up the whole launch.
+numba compiles on first use and caches the machine code on disk, so later processes start
+quickly. Without numba the numpy reference is used (about an
 order of magnitude slower on large inputs, identical results).
 """
 
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from cobench.socialforce._cores import FreeCores, threads_for
 
 FloatArray = NDArray[np.float64]
 
 PARALLEL_MIN_POINTS = 65_536
 """Below this many points one thread is faster than waking the pool."""
 
+free_cores = FreeCores()
+"""The cores other processes leave free: a parallel launch uses no more threads than that."""
+
+
+def _launch_threads(kernels: Any) -> int:
+    """Threads for the next parallel launch: numba's thread count for the calling thread
+    (``NUMBA_NUM_THREADS``, or what it set), but no more than the free cores (one, the
+    caller's, when other processes keep the rest busy)."""
+    return threads_for(free_cores(), kernels.numba.get_num_threads())
+
+
 # numba's portable "workqueue" threading layer must not be entered from two Python threads at
 # once; a lock around parallel launches keeps concurrent callers (web threads, nodes) safe.
 _parallel_lock = threading.Lock()
+
+
+@contextmanager
+def _parallel_launch(kernels: Any, threads: int) -> Iterator[None]:
+    """Hold the launch lock with numba's thread count (per calling thread) at ``threads``,
+    and give the caller's own setting back afterwards."""
+    numba = kernels.numba
+    with _parallel_lock:
+        previous = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            yield
+        finally:
+            numba.set_num_threads(previous)
 
 
 def value_reference(
@@ -81,11 +112,10 @@ def value(
     out = np.empty(n, dtype=np.float64)
     if d != 2:
         poison = kernels.general(points, center, inverse, step, magnitude, out)
-    elif n >= PARALLEL_MIN_POINTS:
-        with _parallel_lock:
-            blocks = 4 * kernels.numba.get_num_threads()
+    elif n >= PARALLEL_MIN_POINTS and (threads := _launch_threads(kernels)) > 1:
+        with _parallel_launch(kernels, threads):
             poison = kernels.parallel_2d(
-                points.reshape(-1), center, inverse, step, magnitude, out, blocks
+                points.reshape(-1), center, inverse, step, magnitude, out, 4 * threads
             )
     else:
         poison = kernels.block_2d(points.reshape(-1), center, inverse, step, magnitude, out)
@@ -120,7 +150,7 @@ def raster_into(
         block = value_reference(grid, center, inverse, step, magnitude)
         out[i0:i1, j0:j1] = block.reshape(i1 - i0, j1 - j0)
         return
-    with _parallel_lock:
+    with _parallel_launch(kernels, _launch_threads(kernels)):
         kernels.raster(
             out, i0, i1, j0, j1, origin[0], origin[1], resolution, center, inverse, step, magnitude
         )
