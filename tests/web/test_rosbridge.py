@@ -761,3 +761,42 @@ def test_the_planner_status_reaches_a_rosbridge_client(
     )
     (status,) = data_of(inbox.wait(lambda m: len(m) >= 1, "the stale status"))
     assert status == {"agent": "robot", "stale": True, "t": 3.2, "age": 0.16}
+
+
+# -- the typed topics ----------------------------------------------------------------------
+
+
+def test_the_typed_topics_arrive_as_their_ros_messages(
+    bus: InProcessBus, gateway: RosbridgeGateway, ros: roslibpy.Ros
+) -> None:
+    from cobench.runtime.recording.shapes import joint_state, tf_message, transform
+
+    joints = joint_state(
+        1.5, ["left_arm_joint_1", "left_arm_finger_l"], [0.5, 0.01], [0, 0], [0, 0]
+    )
+    hand_frame = transform(1.5, "world", "hand", [0.1, -0.3, 0.12], [1.0, 0.0, 0.0, 0.0])
+    cases = {
+        "/joint_states": ("sensor_msgs/msg/JointState", joints),
+        "/tf": ("tf2_msgs/TFMessage", tf_message([hand_frame])),
+    }
+    inboxes = {}
+    for topic, (ros_type, _) in cases.items():
+        inboxes[topic] = Inbox()
+        roslibpy.Topic(ros, topic, ros_type).subscribe(inboxes[topic])
+        wait_for(subscribed(gateway, topic), f"the {topic} subscription")
+    for topic, (_, message) in cases.items():
+        bus.publish(topic, encode(message), lossy=True)
+    for topic, (_, message) in cases.items():
+        (received,) = inboxes[topic].wait(lambda m: len(m) >= 1, topic)
+        assert received == json.loads(encode(message)), topic
+    assert received["transforms"][0]["child_frame_id"] == "hand"
+
+
+def test_the_force_marker_is_its_own_type_inside_the_string_family(raw: Raw) -> None:
+    raw.send({"op": "subscribe", "topic": "/social_force/human/marker", "type": "std_msgs/String"})
+    status = raw.recv_op("status")
+    assert "visualization_msgs/MarkerArray" in status["msg"], status["msg"]
+    raw.send({"op": "subscribe", "topic": "/social_force/robot", "type": "std_msgs/String"})
+    raw.send({"op": "publish", "topic": "/joint_states", "msg": {"name": []}})
+    status = raw.recv_op("status")  # the family still takes strings; typed topics are out only
+    assert "/joint_states" in status["msg"], status["msg"]

@@ -7,7 +7,12 @@ delivery policy (docs/web.md), and converts between the two:
 - ``std_msgs/String``: ``{"data": <the bus payload as text>}``, both ways;
 - ``geometry_msgs/PointStamped``: ``{"header": {"stamp": {"sec", "nanosec"}, "frame_id"},
   "point": {"x", "y", "z"}}``; extra bus fields (``confidence``, ``stale``) are left out, and a
-  client's message must have exactly these fields, with finite coordinates.
+  client's message must have exactly these fields, with finite coordinates;
+- the typed topics (``/joint_states``, ``/tf``, the force's marker and ellipse, the typed
+  decision and task tree): their bus payload already is the ROS 2 message's JSON form (see
+  ``cobench.runtime.recording.shapes``), so it goes to clients as it is, as its own type
+  (``sensor_msgs/JointState``, ``tf2_msgs/TFMessage``, ``visualization_msgs/MarkerArray``,
+  ``cobench_msgs/Decision``, ``TaskTree``, ``Ellipse``). Clients only subscribe to these.
 """
 
 from __future__ import annotations
@@ -23,12 +28,29 @@ import msgspec
 from cobench.runtime.codec import MessageError
 from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import Point, PointStamped, PointStampedPayload, ros_defaults
+from cobench.runtime.recording.topics import (
+    DECISION_MSG_TOPIC,
+    ELLIPSE_TOPIC,
+    FORCE_MARKER_TOPIC,
+    JOINT_STATES_TOPIC,
+    TASK_TREE_MSG_TOPIC,
+    TF_TOPIC,
+)
 
 STRING = "std_msgs/String"
 """A text message: ``{"data": str}``."""
 
 POINT_STAMPED = "geometry_msgs/PointStamped"
 """A point with a header: ``{"header": {"stamp", "frame_id"}, "point": {"x", "y", "z"}}``."""
+
+JOINT_STATE = "sensor_msgs/JointState"
+TF_MESSAGE = "tf2_msgs/TFMessage"
+MARKER_ARRAY = "visualization_msgs/MarkerArray"
+DECISION = "cobench_msgs/Decision"
+TASK_TREE = "cobench_msgs/TaskTree"
+ELLIPSE = "cobench_msgs/Ellipse"
+TYPED = (JOINT_STATE, TF_MESSAGE, MARKER_ARRAY, DECISION, TASK_TREE, ELLIPSE)
+"""Types whose bus payload is the message's JSON form, bridged as it is."""
 
 _ROS2_TYPE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)/msg/([A-Za-z_][A-Za-z0-9_]*)$")
 
@@ -102,6 +124,20 @@ def _point_stamped_from_ros(msg: object) -> bytes:
     return _encoder.encode(message)
 
 
+def _typed_to_ros(payload: bytes) -> dict[str, Any]:
+    try:
+        message = msgspec.json.decode(payload)
+    except msgspec.DecodeError as error:
+        raise MessageError(f"not a JSON message: {error}") from None
+    if not isinstance(message, dict):
+        raise MessageError(f"expected a JSON object, got {type(message).__name__}")
+    return message
+
+
+def _subscribe_only(msg: object) -> bytes:
+    raise MessageError("this topic goes from cobench to clients only: subscribe to it")
+
+
 @dataclass(frozen=True, slots=True)
 class _Converter:
     to_ros: Callable[[bytes], dict[str, Any]]
@@ -111,6 +147,7 @@ class _Converter:
 CONVERTERS: dict[str, _Converter] = {
     STRING: _Converter(_string_to_ros, _string_from_ros),
     POINT_STAMPED: _Converter(_point_stamped_to_ros, _point_stamped_from_ros),
+    **{name: _Converter(_typed_to_ros, _subscribe_only) for name in TYPED},
 }
 
 
@@ -184,6 +221,12 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/task_tree/state", STRING, reliable=True, latched=True),
     TopicSpec("/task_tree/events", STRING, reliable=True),
     TopicSpec("/hand/position", POINT_STAMPED),
+    TopicSpec(JOINT_STATES_TOPIC, JOINT_STATE),
+    TopicSpec(TF_TOPIC, TF_MESSAGE),
+    TopicSpec(FORCE_MARKER_TOPIC, MARKER_ARRAY),  # before the family that holds it
+    TopicSpec(ELLIPSE_TOPIC, ELLIPSE),
+    TopicSpec(DECISION_MSG_TOPIC, DECISION),
+    TopicSpec(TASK_TREE_MSG_TOPIC, TASK_TREE, reliable=True, latched=True),
     TopicSpec("/social_force", STRING, family=True),
     TopicSpec("/planner/decision", STRING),
     TopicSpec("/planner/status", STRING, reliable=True),
