@@ -161,6 +161,14 @@ def iter_topic(path: str | Path, topic: str) -> Iterator[bytes]:
     reader_module = _mcap_reader()
     from mcap.exceptions import McapError
 
+    unreadable: tuple[type[BaseException], ...] = (
+        *_CORRUPTION,
+        McapError,
+        EOFError,
+        ValueError,
+        OSError,
+    )
+
     with open(source, "rb") as stream:
         if stream.read(8) != b"\x89MCAP0\r\n":
             raise RecordingReadError(f"{source} is not an MCAP file (no MCAP magic at its start)")
@@ -170,7 +178,7 @@ def iter_topic(path: str | Path, topic: str) -> Iterator[bytes]:
             messages = reader.iter_messages(topics=[topic], log_time_order=False)
             for _schema, _channel, message in messages:
                 yield bytes(message.data)
-        except (McapError, EOFError, ValueError, OSError, *_CORRUPTION) as error:
+        except unreadable as error:
             raise RecordingReadError(
                 f"{source} is not a complete MCAP file ({type(error).__name__}: {error}); "
                 "was the recording stopped before it was closed?"
