@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from jshelpers import JS, node_with_packages
 from prochelpers import free_port, loopback, wait_for
 
 from cobench.apps.web.demo import DemoOptions, DemoServer
@@ -24,13 +25,17 @@ from cobench.runtime.recording.topics import ROS_TYPES
 from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
 from cobench.scene import layout
 
-JS = Path(__file__).resolve().parents[1] / "js"
-
 NAME, ARRAY, SEQUENCE = 2, 3, 4
 """``rosbags.interfaces.Nodetype``: a field of a message type, an array, a sequence."""
 
 ERROR = 2
 """The Foxglove protocol's status level for an error."""
+
+
+@pytest.fixture
+def node_decoder() -> str:
+    """``node`` with tests/js's packages (installed once per lockfile)."""
+    return node_with_packages()
 
 
 def watch(node: str, url: str, *topics: str) -> dict[str, Any]:

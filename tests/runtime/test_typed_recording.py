@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from jshelpers import JS, node_with_packages
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
@@ -48,9 +49,6 @@ from cobench.runtime.recording.topics import ROS_TYPES, TYPED_TOPICS
 from cobench.scenarios import ScenarioConfig, run_scenario
 from cobench.scene import layout
 from cobench.socialforce import Ellipse
-
-ROOT = Path(__file__).resolve().parents[2]
-JS = ROOT / "tests" / "js"
 
 ARM_JOINTS = [
     f"{arm}_{joint}"
@@ -395,6 +393,12 @@ def test_a_recorded_decision_without_the_planner_is_still_a_decision() -> None:
 
 
 # -- the JavaScript readers ------------------------------------------------------------------
+
+
+@pytest.fixture
+def node_decoder() -> str:
+    """``node`` with tests/js's packages (installed once per lockfile)."""
+    return node_with_packages()
 
 
 def decode_with_node(node: str, path: Path) -> dict[str, Any]:

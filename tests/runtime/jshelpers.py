@@ -1,7 +1,9 @@
-"""Fixtures shared across the test folders: Node.js with the JavaScript checks' packages."""
+"""Node.js with the JavaScript checks' packages (tests/js): Foxglove's and MCAP's own libraries
+reading what cobench writes and serves. Shared by the runtime tests that run them."""
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -10,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-JS = Path(__file__).resolve().parent / "js"
+JS = Path(__file__).resolve().parents[1] / "js"
 """The JavaScript checks: Foxglove's and MCAP's own libraries reading what cobench writes."""
 
 
@@ -25,10 +27,16 @@ def _node_tools() -> tuple[str, str]:
     return node, npm
 
 
-@pytest.fixture(scope="session")
-def node_decoder() -> str:
-    """``node``, with ``tests/js``'s locked packages installed (``npm ci``, once per lockfile)."""
+def node_with_packages() -> str:
+    """``node``, with ``tests/js``'s locked packages installed (``npm ci``, once per lockfile);
+    a test calling it is skipped without Node.js, and fails instead when ``CI`` is true."""
     node, npm = _node_tools()
+    _install(npm)
+    return node
+
+
+@functools.cache
+def _install(npm: str) -> None:
     lock = JS / "package-lock.json"
     digest = hashlib.sha256(lock.read_bytes()).hexdigest()
     stamp = JS / "node_modules" / ".cobench-lock-sha256"
@@ -39,4 +47,3 @@ def node_decoder() -> str:
         )  # fmt: skip
         assert done.returncode == 0, f"npm ci in {JS} failed:\n{done.stdout}\n{done.stderr}"
         stamp.write_text(digest)
-    return node
