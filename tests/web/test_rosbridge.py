@@ -18,6 +18,7 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import roslibpy
 from websockets.exceptions import ConnectionClosed, InvalidStatus
@@ -800,3 +801,30 @@ def test_the_force_marker_is_its_own_type_inside_the_string_family(raw: Raw) -> 
     raw.send({"op": "publish", "topic": "/joint_states", "msg": {"name": []}})
     status = raw.recv_op("status")  # the family still takes strings; typed topics are out only
     assert "/joint_states" in status["msg"], status["msg"]
+
+
+def test_the_kinect_cloud_is_also_a_point_cloud2_for_a_client_that_asks(
+    bus: InProcessBus, gateway: RosbridgeGateway, ros: roslibpy.Ros, raw: Raw
+) -> None:
+    cloud = {
+        "t": 2.25,
+        "frame_id": "world",
+        "points": [[0.1, -0.2, 0.05], [0.3, 0.0, 0.01]],
+        "colors": [[255, 0, 0], [0, 128, 255]],
+    }
+    typed = Inbox()
+    roslibpy.Topic(ros, "/kinect/points", "sensor_msgs/msg/PointCloud2").subscribe(typed)
+    raw.send({"op": "subscribe", "topic": "/kinect/points", "type": "std_msgs/String"})
+    wait_for(subscribed(gateway, "/kinect/points", clients=2), "both subscriptions")
+    bus.publish("/kinect/points", encode(cloud), lossy=True)
+    (msg,) = typed.wait(lambda m: len(m) >= 1, "the cloud")
+    assert msg["header"] == {"stamp": {"sec": 2, "nanosec": 250_000_000}, "frame_id": "world"}
+    assert (msg["width"], msg["height"], msg["point_step"]) == (2, 1, 16)
+    assert [f["name"] for f in msg["fields"]] == ["x", "y", "z", "rgb"]
+    rows = np.frombuffer(base64.b64decode(msg["data"]), dtype="<f4").reshape(2, 4)
+    np.testing.assert_allclose(rows[:, :3], np.array(cloud["points"]), atol=1e-6)
+    assert rows[1, 3:].view("<u4")[0] == (0 << 16) | (128 << 8) | 255
+    text = raw.recv_op("publish")  # the other client still gets the JSON text
+    assert json.loads(text["msg"]["data"])["points"] == cloud["points"]
+    raw.send({"op": "subscribe", "topic": "/kinect/points", "type": "sensor_msgs/PointCloud2"})
+    assert "already subscribed to /kinect/points as std_msgs/String" in raw.recv_op("status")["msg"]

@@ -363,7 +363,7 @@ class RosbridgeGateway:
     def _subscribe(self, session: ClientSession, message: dict[str, Any], rid: RequestId) -> None:
         topic = _text(message, "topic", "subscribe", "a topic name such as '/task_tree/state'")
         spec = self._bridged(topic, "subscribe")
-        _check_type(message, spec, topic, required=False)
+        wanted = _subscription_type(message, spec, topic)
         throttle_ms = _count(message, "throttle_rate", "subscribe", "milliseconds")
         queue_length = _count(message, "queue_length", "subscribe", "messages")
         compression = message.get("compression")
@@ -374,6 +374,11 @@ class RosbridgeGateway:
             )
         sub = session.subscriptions.get(topic)
         if sub is not None:
+            if wanted != sub.type:
+                raise _Refused(
+                    f"subscribe: already subscribed to {topic} as {sub.type}; unsubscribe "
+                    f"first to take it as {wanted}"
+                )
             if rid not in sub.ids and len(sub.ids) >= _MAX_IDS:
                 raise _Refused(
                     f"subscribe: {_MAX_IDS} subscriptions to {topic} already; reuse an id"
@@ -385,7 +390,7 @@ class RosbridgeGateway:
                 f"subscribe: already subscribed to {self.max_subscriptions} topics, the most a "
                 "client may hold; unsubscribe from one first"
             )
-        sub = TopicSubscription(topic, spec)
+        sub = TopicSubscription(topic, spec, wanted)
         sub.add(rid, throttle_ms / 1000.0, queue_length)
         try:
             self._add_route(session, sub)
@@ -653,6 +658,19 @@ def _count(message: dict[str, Any], field: str, op: str, unit: str) -> int:
             f"{_shown(value)}"
         )
     return value
+
+
+def _subscription_type(message: dict[str, Any], spec: TopicSpec, topic: str) -> str:
+    """The type a ``subscribe`` takes ``topic`` as: its ``type`` if given (the topic's own or
+    one of its ``also``), else the topic's own."""
+    given = message.get("type")
+    if given is None or given == "":
+        return spec.type
+    wanted = spec.type_for(given) if isinstance(given, str) else None
+    if wanted is None:
+        kinds = " or ".join(spec.types)
+        raise _Refused(f"topic {topic} carries {kinds}, not {_shown(given)}")
+    return wanted
 
 
 def _check_type(message: dict[str, Any], spec: TopicSpec, topic: str, *, required: bool) -> None:

@@ -17,6 +17,7 @@ delivery policy (docs/web.md), and converts between the two:
 
 from __future__ import annotations
 
+import base64
 import math
 import re
 from collections.abc import Callable, Iterable
@@ -51,6 +52,10 @@ TASK_TREE = "cobench_msgs/TaskTree"
 ELLIPSE = "cobench_msgs/Ellipse"
 TYPED = (JOINT_STATE, TF_MESSAGE, MARKER_ARRAY, DECISION, TASK_TREE, ELLIPSE)
 """Types whose bus payload is the message's JSON form, bridged as it is."""
+
+POINT_CLOUD2 = "sensor_msgs/PointCloud2"
+"""The Kinect's cloud as ROS has it (x, y, z and packed rgb; ``data`` in base64, as rosbridge
+writes ``uint8[]``), for a client that asks for it instead of the JSON text."""
 
 _ROS2_TYPE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)/msg/([A-Za-z_][A-Za-z0-9_]*)$")
 
@@ -134,6 +139,31 @@ def _typed_to_ros(payload: bytes) -> dict[str, Any]:
     return message
 
 
+def _point_cloud2_to_ros(payload: bytes) -> dict[str, Any]:
+    from cobench.runtime.recording.rostypes import POINT_CLOUD2 as ROS2_NAME
+    from cobench.runtime.recording.rostypes import deserialize, point_cloud2
+
+    cloud = deserialize(point_cloud2(payload).data, ROS2_NAME)
+    stamp = cloud.header.stamp
+    return {
+        "header": {
+            "stamp": {"sec": stamp.sec, "nanosec": stamp.nanosec},
+            "frame_id": cloud.header.frame_id,
+        },
+        "height": cloud.height,
+        "width": cloud.width,
+        "fields": [
+            {"name": f.name, "offset": f.offset, "datatype": f.datatype, "count": f.count}
+            for f in cloud.fields
+        ],
+        "is_bigendian": cloud.is_bigendian,
+        "point_step": cloud.point_step,
+        "row_step": cloud.row_step,
+        "data": base64.b64encode(cloud.data.tobytes()).decode("ascii"),
+        "is_dense": cloud.is_dense,
+    }
+
+
 def _subscribe_only(msg: object) -> bytes:
     raise MessageError("this topic goes from cobench to clients only: subscribe to it")
 
@@ -148,6 +178,7 @@ CONVERTERS: dict[str, _Converter] = {
     STRING: _Converter(_string_to_ros, _string_from_ros),
     POINT_STAMPED: _Converter(_point_stamped_to_ros, _point_stamped_from_ros),
     **{name: _Converter(_typed_to_ros, _subscribe_only) for name in TYPED},
+    POINT_CLOUD2: _Converter(_point_cloud2_to_ros, _subscribe_only),
 }
 
 
@@ -179,6 +210,8 @@ class TopicSpec:
         latched: the gateway keeps the last message and gives it to each new subscriber (as a
             ROS latched / transient-local topic does), so a page opened late still sees the
             current state.
+        also: other types a client may subscribe to the topic as (its messages converted to
+            that type instead): the Kinect's JSON text also as ``sensor_msgs/PointCloud2``.
     """
 
     name: str
@@ -186,16 +219,28 @@ class TopicSpec:
     reliable: bool = False
     family: bool = False
     latched: bool = False
+    also: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         check_name(self.name)
         if self.latched and self.family:
             raise ValueError(f"topic family {self.name}/<name> cannot be latched")
-        if canonical_type(self.type) not in CONVERTERS:
-            raise ValueError(
-                f"topic {self.name}: type {self.type!r} is not supported; "
-                f"expected one of {sorted(CONVERTERS)}"
-            )
+        for type in (self.type, *self.also):
+            if canonical_type(type) not in CONVERTERS:
+                raise ValueError(
+                    f"topic {self.name}: type {type!r} is not supported; "
+                    f"expected one of {sorted(CONVERTERS)}"
+                )
+
+    @property
+    def types(self) -> tuple[str, ...]:
+        """Every type a client may subscribe as, the topic's own first."""
+        return (self.type, *self.also)
+
+    def type_for(self, given: str) -> str | None:
+        """Which of :attr:`types` ``given`` names (``pkg/msg/Name`` or ``pkg/Name``), if any."""
+        wanted = canonical_type(given)
+        return next((t for t in self.types if canonical_type(t) == wanted), None)
 
     def matches(self, topic: str) -> bool:
         """Whether ``topic`` (already a valid name) is this topic or a member of this family."""
@@ -232,7 +277,7 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/planner/status", STRING, reliable=True),
     TopicSpec("/workbench/state", STRING),
     TopicSpec("/scenario/events", STRING, reliable=True),
-    TopicSpec("/kinect/points", STRING),
+    TopicSpec("/kinect/points", STRING, also=(POINT_CLOUD2,)),
 )
 """The topics bridged from the bus to clients (docs/web.md)."""
 

@@ -38,7 +38,7 @@ STATUS_LEVELS = {"info": 0, "warning": 1, "error": 2, "none": 3}
 """rosbridge's status levels; a client gets those at or above its level (``error`` at first)."""
 
 _encoder = msgspec.json.Encoder()
-_warned_topics: set[str] = set()
+_warned_topics: set[tuple[str, str]] = set()
 
 RequestId = str | int | None
 """A rosbridge ``id``: echoed in the answers to the request that carried it."""
@@ -62,20 +62,25 @@ class Frame:
         self.topic = topic
         self.spec = spec
         self.payload = payload
-        self._encoded: bytes | None = None
+        self._encoded: dict[str, bytes | None] = {}
 
-    def encoded(self) -> bytes | None:
-        """``{"op": "publish", "topic", "msg"}`` as JSON, or None if the payload does not fit."""
-        if self._encoded is None:
+    def encoded(self, type: str | None = None) -> bytes | None:
+        """``{"op": "publish", "topic", "msg"}`` as JSON with ``msg`` a ``type`` (default: the
+        topic's own type), or None if the payload does not fit it. Each type is converted
+        once, however many clients take it."""
+        type = self.spec.type if type is None else type
+        if type not in self._encoded:
             try:
-                msg = to_ros(self.spec.type, self.payload)
+                msg = to_ros(type, self.payload)
             except MessageError as error:
-                if self.topic not in _warned_topics:
-                    _warned_topics.add(self.topic)
-                    log.warning("not bridging a message on %s: %s", self.topic, error)
+                if (self.topic, type) not in _warned_topics:
+                    _warned_topics.add((self.topic, type))
+                    log.warning("not bridging a message on %s as %s: %s", self.topic, type, error)
+                self._encoded[type] = None
                 return None
-            self._encoded = encode_message({"op": "publish", "topic": self.topic, "msg": msg})
-        return self._encoded
+            message = {"op": "publish", "topic": self.topic, "msg": msg}
+            self._encoded[type] = encode_message(message)
+        return self._encoded[type]
 
 
 class TopicSubscription:
@@ -85,11 +90,13 @@ class TopicSubscription:
     ``throttle_rate`` and the largest ``queue_length`` of them apply.
     """
 
-    __slots__ = ("ids", "last", "queue_length", "spec", "throttle", "topic")
+    __slots__ = ("ids", "last", "queue_length", "spec", "throttle", "topic", "type")
 
-    def __init__(self, topic: str, spec: TopicSpec) -> None:
+    def __init__(self, topic: str, spec: TopicSpec, type: str | None = None) -> None:
         self.topic = topic
         self.spec = spec
+        self.type = spec.type if type is None else type
+        """The type the client takes the topic as (one of ``spec.types``)."""
         self.ids: dict[RequestId, tuple[float, int]] = {}
         self.throttle = 0.0
         """Seconds at least between two messages (visual topics only)."""
@@ -277,11 +284,18 @@ class ClientSession:
                 items.append(frame)
             if not self._reliable and not self._visual:
                 self._signalled = False
-        out = [item if isinstance(item, bytes) else item.encoded() for item in items]
+        out = [
+            item if isinstance(item, bytes) else item.encoded(self._type(item)) for item in items
+        ]
         messages = [message for message in out if message is not None]
         with self._lock:
             self._sent += len(messages)
         return messages
+
+    def _type(self, frame: Frame) -> str:
+        """The type this client takes ``frame``'s topic as (its own, once unsubscribed)."""
+        sub = self.subscriptions.get(frame.topic)
+        return frame.spec.type if sub is None else sub.type
 
     @property
     def close_request(self) -> tuple[int, str] | None:
