@@ -88,7 +88,7 @@ def assert_refused(text: str, fmt: str) -> None:
         assert "\n" not in message, message
 
 
-FUZZ = settings(derandomize=True, max_examples=200, deadline=None)
+FUZZ = settings(derandomize=True, database=None, max_examples=200, deadline=None)
 
 
 @FUZZ
@@ -114,7 +114,7 @@ def test_a_truncated_file_is_refused_with_one_line(cut: int, fmt: str) -> None:
     assert_refused(text[:cut], fmt)
 
 
-@settings(derandomize=True, max_examples=10, deadline=None)
+@settings(derandomize=True, database=None, max_examples=10, deadline=None)
 @given(
     depth=st.integers(MAX_DEPTH + 1, 299) | st.integers(3000, 8000),
     fmt=st.sampled_from(["json", "yaml"]),
@@ -141,7 +141,7 @@ def test_a_yaml_alias_bomb_is_refused_quickly() -> None:
         parse_text(f"name: bomb\nroot: {node}", "yaml")
 
 
-@settings(derandomize=True, max_examples=100, deadline=None)
+@settings(derandomize=True, database=None, max_examples=100, deadline=None)
 @given(
     content=st.binary(max_size=300)
     | st.integers(0, len(VALID_YAML)).map(lambda n: VALID_YAML.encode()[:n] + b"\xff\xfe"),

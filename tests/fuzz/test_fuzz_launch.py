@@ -83,7 +83,7 @@ def one_line(message: str | None) -> None:
         assert "fuzz.yaml" in message
 
 
-FUZZ = settings(derandomize=True, max_examples=200, deadline=None)
+FUZZ = settings(derandomize=True, database=None, max_examples=200, deadline=None)
 
 
 @FUZZ
@@ -103,7 +103,7 @@ def test_names_and_variables_with_a_line_break_or_nul_are_never_accepted(documen
             assert all("\x00" not in part for part in (*node.argv, *node.env.values()))
 
 
-@settings(derandomize=True, max_examples=60, deadline=None)
+@settings(derandomize=True, database=None, max_examples=60, deadline=None)
 @given(
     content=st.binary(max_size=200)
     | st.text(max_size=200).map(str.encode)
@@ -126,7 +126,7 @@ def test_a_bad_file_is_refused_and_left_as_it_was(tmp_path_factory: Any, content
     assert [p.name for p in folder.iterdir()] == ["fuzz.yaml"]
 
 
-@settings(derandomize=True, max_examples=50, deadline=None)
+@settings(derandomize=True, database=None, max_examples=50, deadline=None)
 @given(name=st.text(max_size=300) | st.just("a" * 5000) | st.just("a\x00b"))
 def test_a_name_that_is_no_file_is_refused(name: str) -> None:
     message = None

@@ -30,7 +30,7 @@ def refusal(path: Path) -> str:
     raise AssertionError(f"{path} was read as a recording")
 
 
-@settings(derandomize=True, max_examples=200, deadline=None)
+@settings(derandomize=True, database=None, max_examples=200, deadline=None)
 @given(
     content=st.binary(max_size=500).filter(lambda b: not b.startswith(MAGIC))
     | st.text(max_size=200).map(str.encode)
@@ -67,7 +67,7 @@ def _recording(folder: Path) -> bytes:
     return path.read_bytes()
 
 
-@settings(derandomize=True, max_examples=150, deadline=None)
+@settings(derandomize=True, database=None, max_examples=150, deadline=None)
 @given(cut=st.floats(0.0, 1.0, exclude_max=True), flips=st.lists(st.integers(0, 10**6), max_size=4))
 def test_a_recording_cut_short_or_changed_is_refused_or_read_in_part(
     tmp_path_factory: Any, cut: float, flips: list[int]

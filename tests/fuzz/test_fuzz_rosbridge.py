@@ -27,7 +27,7 @@ DEADLINE = 5.0
 STATE = "/task_tree/state"
 HAND_COMMAND = "/hand/command"
 
-FUZZ = settings(derandomize=True, max_examples=150, deadline=None)
+FUZZ = settings(derandomize=True, database=None, max_examples=150, deadline=None)
 
 
 class Logged(logging.Handler):
@@ -98,7 +98,9 @@ def assert_refused(replies: list[dict[str, Any]]) -> None:
 
 # -- generators -------------------------------------------------------------------------------
 
-JSON_SCALARS = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20)
+FINITE = st.floats(allow_nan=False, allow_infinity=False)
+"""Numbers JSON can carry (``json.dumps`` would write NaN and Infinity, which are not JSON)."""
+JSON_SCALARS = st.none() | st.booleans() | st.integers() | FINITE | st.text(max_size=20)
 JSON = st.recursive(
     JSON_SCALARS,
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner),
@@ -108,7 +110,7 @@ NOT_A_NAME = (
     st.none()
     | st.booleans()
     | st.integers()
-    | st.floats()
+    | FINITE
     | st.lists(JSON_SCALARS, max_size=3)
     | st.dictionaries(st.text(max_size=5), JSON_SCALARS, max_size=3)
     | st.text(max_size=30).filter(lambda s: not s.startswith("/"))
@@ -250,7 +252,7 @@ def test_a_wrong_id_or_level_is_refused(gateway: RosbridgeGateway, raw_id: Any, 
     assert_refused(refusals(gateway, json.dumps({"op": "set_level", "level": level})))
 
 
-@settings(derandomize=True, max_examples=40, deadline=None)
+@settings(derandomize=True, database=None, max_examples=40, deadline=None)
 @given(
     depth=st.integers(MAX_DEPTH + 1, 200_000),
     where=st.sampled_from(["top", "topic", "msg", "args", "id"]),
@@ -276,7 +278,7 @@ def test_nesting_deeper_than_the_limit_is_refused_saying_so(
     assert logged.records == []  # no RecursionError traceback
 
 
-@settings(derandomize=True, max_examples=20, deadline=None)
+@settings(derandomize=True, database=None, max_examples=20, deadline=None)
 @given(
     size=st.integers(MAX_MESSAGE_BYTES + 1, 3 * MAX_MESSAGE_BYTES),
     field=st.sampled_from(["topic", "msg", "id"]),
@@ -347,7 +349,7 @@ def test_a_100000_deep_array_over_a_websocket_is_refused_without_a_traceback(
     still_serving(client)
 
 
-@settings(derandomize=True, max_examples=60, deadline=None)
+@settings(derandomize=True, database=None, max_examples=60, deadline=None)
 @given(message=st.text(max_size=100).filter(not_json) | JSON.map(json.dumps))
 def test_bad_frames_over_a_websocket_each_get_one_line(
     server: RosbridgeServer, message: str

@@ -111,7 +111,7 @@ def one_line(message: str | None, path_name: str) -> None:
         assert path_name in message
 
 
-FUZZ = settings(derandomize=True, max_examples=150, deadline=None)
+FUZZ = settings(derandomize=True, database=None, max_examples=150, deadline=None)
 
 
 @FUZZ
@@ -142,7 +142,7 @@ def test_random_bytes_and_truncated_files_are_refused(
     one_line(message, "Lab.skill" if lab else "pickup_red.json")
 
 
-@settings(derandomize=True, max_examples=30, deadline=None)
+@settings(derandomize=True, database=None, max_examples=30, deadline=None)
 @given(
     depth=st.integers(MAX_DEPTH + 1, 100_000),
     text=st.sampled_from(['"\\ud800"', '"\\udfff x"', str(10**10) + "9" * 5000]),

@@ -99,7 +99,7 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Bus, Task
     bus.close()
 
 
-@settings(derandomize=True, max_examples=300, deadline=None)
+@settings(derandomize=True, database=None, max_examples=300, deadline=None)
 @given(payload=REFUSED)
 def test_a_bad_adjust_request_is_refused_and_changes_nothing(
     served: tuple[Bus, TaskTreeManager], payload: bytes
@@ -114,7 +114,7 @@ def test_a_bad_adjust_request_is_refused_and_changes_nothing(
     assert manager.store.open_tree(DEFINITION).version == 0  # nothing persisted
 
 
-@settings(derandomize=True, max_examples=100, deadline=None)
+@settings(derandomize=True, database=None, max_examples=100, deadline=None)
 @given(payload=BAD_GETS)
 def test_a_bad_get_request_is_refused(served: tuple[Bus, TaskTreeManager], payload: bytes) -> None:
     bus, _ = served
@@ -141,7 +141,7 @@ def test_bad_requests_over_zenoh_on_loopback_are_refused_and_the_service_goes_on
         ZenohBus(ZenohOptions(connect=(endpoint,))) as bus,
     ):
 
-        @settings(derandomize=True, max_examples=60, deadline=None)
+        @settings(derandomize=True, database=None, max_examples=60, deadline=None)
         @given(payload=REFUSED)
         def refused(payload: bytes) -> None:
             assert_error_reply(json.loads(bus.call(ADJUST, payload, timeout=5.0)))
