@@ -58,7 +58,9 @@ for (const topic of topics) {
 }
 
 function done() {
-  return topics.every((topic) => result.topics[topic].after > 0);
+  // every topic served again after the bad input, and both refusals answered
+  const refusals = result.statuses.filter((status) => status.level === 2).length;
+  return refusals >= 2 && topics.every((topic) => result.topics[topic].after > 0);
 }
 
 function finish(code) {
@@ -106,6 +108,12 @@ client.on("message", ({ subscriptionId, data }) => {
     ws.send("this is not the Foxglove protocol");
     ws.send(JSON.stringify({ op: "subscribe", subscriptions: [{ id: 424242, channelId: 987654 }] }));
   }
+  if (done()) {
+    finish(0);
+  }
+});
+
+client.on("status", () => {
   if (done()) {
     finish(0);
   }

@@ -442,7 +442,6 @@ def test_only_listening_sessions_leave_dialling_to_the_greater_id() -> None:
     listening, _ = ZenohBus._config(ZenohOptions(listen=("tcp/127.0.0.1:0",)))
     dialling, _ = ZenohBus._config(ZenohOptions(connect=("tcp/127.0.0.1:7447",)))
     greater = {"peer": {"to_router": "always", "to_peer": "greater-zid"}}
-    for scouting in ("gossip", "multicast"):
-        key = f"scouting/{scouting}/autoconnect_strategy"
-        assert json.loads(listening.get_json(key)) == greater
-        assert json.loads(dialling.get_json(key)) is None  # Zenoh's default: dial every peer
+    key = "scouting/gossip/autoconnect_strategy"
+    assert json.loads(listening.get_json(key)) == greater
+    assert json.loads(dialling.get_json(key)) is None  # Zenoh's default: dial every peer

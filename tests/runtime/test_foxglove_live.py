@@ -152,7 +152,7 @@ def test_a_message_that_does_not_fit_its_type_is_skipped_and_counted(node_decode
         summary = json.loads(out)
         entry = served_on(summary, "/hand/position")
         assert entry["first"]["point"] == {"x": 0.1, "y": -0.2, "z": 0.1}
-        assert bridge.invalid["/hand/position"] >= entry["before"]
+        assert bridge.invalid["/hand/position"] > 0  # the bad ones: skipped, counted
     bus.close()
 
 
@@ -251,3 +251,18 @@ def test_the_shipped_layout_shows_only_what_the_bridge_serves() -> None:
                     typename = detail
                 elif kind in (ARRAY, SEQUENCE) and detail[0][0] == NAME:
                     typename = detail[0][1]
+
+
+def test_a_time_foxglove_cannot_hold_is_refused_and_the_clock_follows_episodes() -> None:
+    bus = InProcessBus()
+    with FoxgloveBridge(bus, port=0, topics=["/workbench/state"]) as bridge:
+        receive = bridge._receiver("/workbench/state")
+        receive(encode({"t": 12.5}))  # no scene client: only the clock moves
+        assert bridge._now_ns() == 12_500_000_000
+        for bad in (1e15, -1.0, float("inf"), "soon", True):
+            receive(encode({"t": bad}))
+            assert bridge._now_ns() == 12_500_000_000  # refused, nothing changed
+        assert bridge.invalid["/workbench/state"] == 5
+        receive(encode({"t": 0.04}))  # the next episode, from its start
+        assert bridge._now_ns() == 40_000_000
+    bus.close()

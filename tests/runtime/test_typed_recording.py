@@ -476,3 +476,10 @@ def test_the_javascript_readers_decode_the_kinect_cloud_and_the_hand_command(
     np.testing.assert_allclose(rows["xyz"], cloud["points"], rtol=1e-6)
     assert rows["rgb"].tolist() == [0xFF0010, 0x010203]
     assert channels["/hand/command"]["last"]["point"] == HAND["point"]
+
+
+@pytest.mark.parametrize("t", [3e9, 2.0**31, -0.5, 1e300])
+def test_a_cloud_at_a_time_ros_cannot_hold_is_refused(t: float) -> None:
+    cloud = {"t": t, "points": [[0.0, 0.0, 0.0]], "colors": [[1, 2, 3]]}
+    with pytest.raises(MessageError, match="0 to 2\\*\\*31 s"):
+        point_cloud2(encode(cloud))

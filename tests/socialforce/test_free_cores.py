@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -93,11 +94,22 @@ def test_a_busy_machine_gets_the_single_threaded_kernels_results(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     assert _kernels.have_jit()  # numba is a dependency
+    numba = _kernels._jit_kernels().numba
+    pool = numba.get_num_threads()
+    launched: list[int] = []
+    real_launch = _kernels._parallel_launch
+
+    def launch(kernels: Any, threads: int) -> Any:
+        launched.append(threads)
+        return real_launch(kernels, threads)
+
+    monkeypatch.setattr(_kernels, "_parallel_launch", launch)
     rng = np.random.default_rng(3)
     points = rng.uniform(-1.0, 1.0, size=(_kernels.PARALLEL_MIN_POINTS + 17, 2))
     center, inverse = np.array([0.1, -0.2]), np.array([[3.0, 0.5], [-0.4, 2.0]])
     expected = _kernels.value_reference(points, center, inverse, False, 1.0)
-    for free in (0.0, 1.0, 2.0, None):
+    frees = (0.0, 1.0, 2.0, None)
+    for free in frees:
         monkeypatch.setattr(_kernels, "free_cores", lambda free=free: free)
         got = _kernels.value(points, center, inverse, False, 1.0)
         np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12)
@@ -106,3 +118,8 @@ def test_a_busy_machine_gets_the_single_threaded_kernels_results(
             grid, (0, 300), (0, 300), (-1.0, -1.0), 0.01, center, inverse, True, 1.0
         )
         assert 0 < grid.sum() < grid.size
+    # value launches only with more than one thread to use (else the single-threaded kernel
+    # runs in the caller); the raster always launches; neither with more threads than free
+    counts = [threads_for(free, pool) for free in frees]
+    assert launched == [n for count in counts for n in ((count, count) if count > 1 else (count,))]
+    assert numba.get_num_threads() == pool  # the caller's own count given back

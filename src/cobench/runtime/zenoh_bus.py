@@ -47,7 +47,7 @@ def _zenoh() -> Any:
         import zenoh
     except ImportError as error:  # pragma: no cover - a declared dependency
         raise ImportError(
-            "the Zenoh bus needs eclipse-zenoh: pip install 'eclipse-zenoh>=1.0'"
+            "the Zenoh bus needs eclipse-zenoh: pip install 'eclipse-zenoh>=1.2'"
         ) from error
     return zenoh
 
@@ -132,9 +132,10 @@ class ZenohBus:
             # default, both dial, and the two crossing links can close each other with no
             # new attempt, leaving that pair unlinked for good. A session that does not
             # listen cannot be dialled, so it keeps dialling every peer it learns of.
+            # (Gossip only: multicast scouting, when asked for, keeps Zenoh's default, since
+            # with greater-zid there a link can wait for the next scout round.)
             strategy = json.dumps({"peer": {"to_router": "always", "to_peer": "greater-zid"}})
             config.insert_json5("scouting/gossip/autoconnect_strategy", strategy)
-            config.insert_json5("scouting/multicast/autoconnect_strategy", strategy)
         if options.connect:
             config.insert_json5("connect/exit_on_failure", "true")
             config.insert_json5("connect/timeout_ms", str(int(options.connect_timeout * 1000)))

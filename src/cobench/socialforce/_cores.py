@@ -25,6 +25,10 @@ WINDOW = 0.1
 """Seconds of history behind an estimate: ``/proc/stat`` counts in 10 ms ticks, so over
 0.1 s a core's load is known to a tenth."""
 
+_STALE = 10
+"""Windows after which a reading is too old to be the start of one: an estimate comes from
+two readings at most this many windows apart."""
+
 
 @dataclass(frozen=True, slots=True)
 class _Reading:
@@ -78,10 +82,12 @@ class FreeCores:
             if reading is None:
                 self._readable = False
                 return None
-            if last is not None:
+            if last is not None and reading.wall - last.wall <= _STALE * self.window:
                 elapsed = reading.wall - last.wall
                 others = ((reading.busy - last.busy) - (reading.own - last.own)) / elapsed
                 self._estimate = min(max(self.allowed - others, 0.0), float(self.allowed))
+            # else: the last reading is too old to say what the load is now; this one starts
+            # the next window (the estimate stands until then)
             self._last = reading
             return self._estimate
 
@@ -97,7 +103,10 @@ class FreeCores:
         cores = sum(1 for line in lines if line.startswith("cpu") and line[3:4].isdigit())
         if not lines or not lines[0].startswith("cpu ") or cores != self.allowed:
             return None
-        fields = [float(value) for value in lines[0].split()[1:9]]
+        try:
+            fields = [float(value) for value in lines[0].split()[1:9]]
+        except ValueError:
+            return None
         if len(fields) < 8:
             return None
         user, nice, system, _idle, _iowait, irq, softirq, steal = fields

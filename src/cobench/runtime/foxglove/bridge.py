@@ -6,19 +6,19 @@ typed topics (``/joint_states``, ``/tf``, the force's ``MarkerArray``, the hand'
 ``PointStamped``, the Kinect's ``PointCloud2``, ``cobench_msgs``) in CDR with their ``ros2msg``
 definitions, the others as JSON. One channel more, ``/workbench/scene``, is the workbench as a
 3-D scene (``foxglove.SceneUpdate``: :mod:`.scene`), and the simulated time is broadcast so
-Foxglove's clock follows the episode rather than the wall.
+Foxglove's clock follows the episode rather than the wall (back to 0 when a new one starts).
 
 The server is foxglove-sdk's (its protocol, status messages and per-client queues): a client
 that subscribes to a channel that does not exist, or sends something that is not the
 protocol, gets the protocol's error status and the others are served on. A message is
-converted only while some client subscribes to its channel; one that does not fit its type is
+converted only while some client subscribes to its channel (the workbench state and the force,
+which make the scene and the clock, are always read); one that does not fit its type is
 counted and skipped (a warning per topic), like the recorder's.
 """
 
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections import Counter
@@ -46,6 +46,9 @@ DEFAULT_PORT = 8765
 
 SCENE_TOPIC = "/workbench/scene"
 """The 3-D scene channel (``foxglove.SceneUpdate``)."""
+
+_MAX_TIME = 2.0**32
+"""Seconds a Foxglove time can hold (its ``sec`` is a uint32)."""
 
 
 class FoxgloveBridge:
@@ -199,15 +202,15 @@ class FoxgloveBridge:
                 self._force = message
             return
         t = message.get("t")
-        if isinstance(t, bool) or not isinstance(t, int | float) or not 0 <= t < math.inf:
-            raise MessageError(f"{topic} needs a finite time 't' >= 0 (s), got {t!r}")
+        if isinstance(t, bool) or not isinstance(t, int | float) or not 0 <= t < _MAX_TIME:
+            raise MessageError(f"{topic} needs a time 't' of 0 to 2**32 s, got {t!r}")
         stamp = round(t * 1e9)
         with self._lock:
             force = self._force
             server = self._server
-            advance = stamp > self._last_time_ns
-            self._last_time_ns = max(self._last_time_ns, stamp)
-        if server is not None and advance:
+            moved = stamp != self._last_time_ns
+            self._last_time_ns = stamp  # back, too: a new episode starts again at 0
+        if server is not None and moved:
             server.broadcast_time(stamp)
         if self._scene is not None and self._scene.has_sinks():
             self._scene.log(scene_update(message, force, stamp), log_time=stamp)

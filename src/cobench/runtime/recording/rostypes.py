@@ -25,6 +25,7 @@ from __future__ import annotations
 import functools
 import importlib
 import math
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
@@ -147,8 +148,13 @@ def from_payload(typename: str, payload: bytes) -> RosMessage:
 
 
 def serialize(message: Any, typename: str) -> RosMessage:
-    """``message`` (a ``typename`` of the typestore) in CDR, with its stamp."""
-    return RosMessage(bytes(typestore().serialize_cdr(message, typename)), stamp_ns(message))
+    """``message`` (a ``typename`` of the typestore) in CDR, with its stamp; ``MessageError``
+    if a value does not fit its field's width (the serializer's own errors, named)."""
+    try:
+        data = bytes(typestore().serialize_cdr(message, typename))
+    except (struct.error, OverflowError, ValueError, TypeError) as error:
+        raise MessageError(f"not a {typename}: a value does not fit its field ({error})") from None
+    return RosMessage(data, stamp_ns(message))
 
 
 def deserialize(data: bytes, typename: str) -> Any:
@@ -327,8 +333,10 @@ def point_cloud2(payload: bytes) -> RosMessage:
             f"a point cloud needs one colour per point: {len(cloud.points)} points, "
             f"{len(cloud.colors)} colours"
         )
-    if not math.isfinite(cloud.t):
-        raise MessageError(f"the point cloud's time must be finite, got {cloud.t!r}")
+    if not 0 <= cloud.t < 2**31:  # builtin_interfaces/Time's sec is an int32
+        raise MessageError(
+            f"the point cloud's time must be 0 to 2**31 s (a ROS time), got {cloud.t!r}"
+        )
     points = np.array(cloud.points, dtype=np.float64).reshape(-1, 3)
     colors = np.array(cloud.colors, dtype=np.int64).reshape(-1, 3)
     if not np.all(np.isfinite(points)) or np.any(np.abs(points) > _FLOAT32_MAX):

@@ -492,7 +492,7 @@ class RosbridgeGateway:
     def _advertise(self, session: ClientSession, message: dict[str, Any], rid: RequestId) -> None:
         topic = _text(message, "topic", "advertise", "a topic name such as '/hand/command'")
         spec = self._client_topic(topic, "advertise")
-        _check_type(message, spec, topic, required=True)
+        _check_type(message, spec, topic)
         ids = session.advertised.setdefault(topic, set())
         if rid not in ids and len(ids) >= _MAX_IDS:
             raise _Refused(f"advertise: {_MAX_IDS} advertisements of {topic} already; reuse an id")
@@ -673,12 +673,10 @@ def _subscription_type(message: dict[str, Any], spec: TopicSpec, topic: str) -> 
     return wanted
 
 
-def _check_type(message: dict[str, Any], spec: TopicSpec, topic: str, *, required: bool) -> None:
+def _check_type(message: dict[str, Any], spec: TopicSpec, topic: str) -> None:
     given = message.get("type")
     if given is None or given == "":
-        if required:
-            raise _Refused(f"{message.get('op')} {topic} needs 'type': {spec.type}")
-        return
+        raise _Refused(f"{message.get('op')} {topic} needs 'type': {spec.type}")
     if not isinstance(given, str) or canonical_type(given) != canonical_type(spec.type):
         raise _Refused(f"topic {topic} carries {spec.type}, not {_shown(given)}")
 

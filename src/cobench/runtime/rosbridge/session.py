@@ -284,18 +284,17 @@ class ClientSession:
                 items.append(frame)
             if not self._reliable and not self._visual:
                 self._signalled = False
-        out = [
-            item if isinstance(item, bytes) else item.encoded(self._type(item)) for item in items
-        ]
+        out = [item if isinstance(item, bytes) else self._encode(item) for item in items]
         messages = [message for message in out if message is not None]
         with self._lock:
             self._sent += len(messages)
         return messages
 
-    def _type(self, frame: Frame) -> str:
-        """The type this client takes ``frame``'s topic as (its own, once unsubscribed)."""
+    def _encode(self, frame: Frame) -> bytes | None:
+        """``frame`` as the type this client takes its topic as (the topic's own type for a
+        frame queued before the client unsubscribed, as it always was)."""
         sub = self.subscriptions.get(frame.topic)
-        return frame.spec.type if sub is None else sub.type
+        return frame.encoded(None if sub is None else sub.type)
 
     @property
     def close_request(self) -> tuple[int, str] | None:
