@@ -36,12 +36,8 @@ typecheck: $(STAMP)
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports --no-cache
 
-# In CI every property test draws the same examples (a seed, not chance, decides what runs);
-# locally each run explores new ones.
-PYTEST_ARGS ?= $(if $(filter true,$(CI)),--hypothesis-seed=0,)
-
 pytest: $(STAMP)
-	$(VENV)/bin/pytest $(PYTEST_ARGS)
+	$(VENV)/bin/pytest
 
 bench: $(STAMP)
 	@for script in benchmarks/bench_*.py; do \

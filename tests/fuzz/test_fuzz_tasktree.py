@@ -135,19 +135,22 @@ def test_bad_requests_over_zenoh_on_loopback_are_refused_and_the_service_goes_on
 ) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     store = TaskStore(tmp_path / "zenoh.taskdb")
-    with (
-        ZenohBus(ZenohOptions(listen=(endpoint,))) as server_bus,
-        TaskTreeManager(DEFINITION, store, server_bus) as manager,
-        ZenohBus(ZenohOptions(connect=(endpoint,))) as bus,
-    ):
+    try:
+        with (
+            ZenohBus(ZenohOptions(listen=(endpoint,))) as server_bus,
+            TaskTreeManager(DEFINITION, store, server_bus) as manager,
+            ZenohBus(ZenohOptions(connect=(endpoint,))) as bus,
+        ):
 
-        @settings(derandomize=True, database=None, max_examples=60, deadline=None)
-        @given(payload=REFUSED)
-        def refused(payload: bytes) -> None:
-            assert_error_reply(json.loads(bus.call(ADJUST, payload, timeout=5.0)))
+            @settings(derandomize=True, database=None, max_examples=60, deadline=None)
+            @given(payload=REFUSED)
+            def refused(payload: bytes) -> None:
+                assert_error_reply(json.loads(bus.call(ADJUST, payload, timeout=5.0)))
 
-        refused()
-        assert manager.version == 0
-        reply = json.loads(bus.call(ADJUST, request(op="claim", node="place_top", agent="h")))
-        assert (reply["ok"], reply["version"]) == (True, 1)
-    store.close()
+            refused()
+            assert manager.version == 0
+            claim = request(op="claim", node="place_top", agent="h")
+            reply = json.loads(bus.call(ADJUST, claim))
+            assert (reply["ok"], reply["version"]) == (True, 1)
+    finally:
+        store.close()  # a failure above must not leave the database's lock file open
