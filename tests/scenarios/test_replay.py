@@ -344,7 +344,19 @@ def test_demo_records_its_live_episode(tmp_path: Path) -> None:
     try:
         assert process.stdout is not None
         assert re.search(r"at http://127\.0\.0\.1:\d+/", process.stdout.readline())
-        time.sleep(3.0)
+        bridge = re.search(r"rosbridge at (ws://\S+)", process.stdout.readline())
+        assert bridge is not None
+        # Stop once the live episode has made decisions, however slow the machine is today
+        # (a fixed wait once recorded none on a busy one): watch them over rosbridge.
+        from websockets.sync.client import connect
+
+        with connect(bridge[1], open_timeout=30) as ws:
+            ws.send(json.dumps({"op": "subscribe", "topic": "/planner/decision"}))
+            deadline, seen = time.monotonic() + 120, 0
+            while seen < 30 and time.monotonic() < deadline:
+                message = json.loads(ws.recv(timeout=max(deadline - time.monotonic(), 0.1)))
+                seen += message.get("op") == "publish"
+        assert seen >= 30, f"the demo made {seen} decisions in 120 s"
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=30)
         assert process.returncode == 0, err
