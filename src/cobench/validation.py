@@ -11,6 +11,7 @@ The bottom of the core: it imports nothing of cobench, so any layer may use it.
 from __future__ import annotations
 
 import math
+import sys
 from typing import Any, TypeGuard
 
 import numpy as np
@@ -67,3 +68,19 @@ def finite_at_least(owner: str, name: str, value: object, low: float) -> float:
     if not number >= low:
         raise ValueError(f"{owner}.{name} must be >= {low}, got {value!r}")
     return number
+
+
+SHOWN = 80
+"""Characters of a value quoted back in an error message, at most."""
+
+
+def shown(value: object) -> str:
+    """``repr(value)`` for an error message, cut to :data:`SHOWN` characters: whoever sent a
+    megabyte of name is told what was wrong, not given their megabyte back."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int of more digits than Python writes out
+        return f"an int of more than {sys.get_int_max_str_digits()} digits"
+    if len(text) <= SHOWN:
+        return text
+    return f"{text[: SHOWN - 20]}... ({len(text)} characters)"

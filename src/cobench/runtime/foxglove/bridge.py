@@ -167,15 +167,17 @@ class FoxgloveBridge:
     def _receiver(self, topic: str) -> Any:
         channel = self._channels[topic]
         ros_type = self._types.get(topic)
+        state = topic in (WORKBENCH_TOPIC, FORCE_TOPIC)  # the scene and the clock come from these
 
         def receive(payload: bytes) -> None:
             try:
-                if topic in (WORKBENCH_TOPIC, FORCE_TOPIC):
-                    self._on_state(topic, payload)
+                if state:
+                    self._on_state(topic, payload)  # reads it, so it is JSON
                 if not channel.has_sinks():
                     return
                 if ros_type is None:
-                    decode(payload)  # only JSON goes out on a JSON channel
+                    if not state:
+                        decode(payload)  # only JSON goes out on a JSON channel
                     channel.log(payload, log_time=self._now_ns())
                     return
                 message = ros_type.convert(payload)

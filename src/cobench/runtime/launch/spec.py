@@ -34,7 +34,7 @@ from cobench.runtime.endpoints import (
     require_token_beyond_loopback,
 )
 from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT
-from cobench.validation import is_finite_number
+from cobench.validation import is_finite_number, shown
 
 KindCheck = Callable[[Sequence[str]], None]
 """Checks a ``kind`` node's ``args``: ``ValueError`` saying what is wrong with them."""
@@ -52,15 +52,6 @@ def _finite(value: Any) -> bool:
         return is_finite_number(value) and math.isfinite(float(value))
     except OverflowError:
         return False
-
-
-def _shown(value: Any) -> str:
-    """``repr(value)``, cut to a readable length for a message."""
-    try:
-        text = repr(value)
-    except ValueError:  # an int of more digits than Python writes out
-        return f"an int of more than {sys.get_int_max_str_digits()} digits"
-    return text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
 
 
 class LaunchError(ValueError):
@@ -99,11 +90,9 @@ class Backoff:
         for name in ("initial", "maximum", "reset_after"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise LaunchError(
-                    f"backoff.{name} must be a number of seconds, got {_shown(value)}"
-                )
+                raise LaunchError(f"backoff.{name} must be a number of seconds, got {shown(value)}")
             if not (_finite(value) and value > 0):
-                raise LaunchError(f"backoff.{name} must be > 0 s, got {_shown(value)}")
+                raise LaunchError(f"backoff.{name} must be > 0 s, got {shown(value)}")
         if self.maximum < self.initial:
             raise LaunchError(
                 f"backoff.maximum ({self.maximum}) must be at least backoff.initial "
@@ -111,7 +100,7 @@ class Backoff:
             )
         count = self.report_after
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise LaunchError(f"backoff.report_after must be an int >= 1, got {_shown(count)}")
+            raise LaunchError(f"backoff.report_after must be an int >= 1, got {shown(count)}")
 
     def delay(self, failures: int) -> float:
         """Seconds to wait before the restart that follows ``failures`` quick exits (>= 1)."""
@@ -197,7 +186,7 @@ def load_launch(
         text, source = entry.read_text(), f"{name_or_path} (shipped)"
     else:
         raise LaunchError(
-            f"no launch file at {_shown(str(name_or_path))} (shipped ones: "
+            f"no launch file at {shown(str(name_or_path))} (shipped ones: "
             f"{', '.join(shipped_launch_files())})"
         )
     try:
@@ -300,7 +289,7 @@ def _strings(value: Any, where: str) -> list[str]:
     out = []
     for item in value:
         if isinstance(item, bool) or not isinstance(item, str | int | float):
-            raise LaunchError(f"{where} must be a list of strings, got an item {_shown(item)}")
+            raise LaunchError(f"{where} must be a list of strings, got an item {shown(item)}")
         out.append(_text(item, where))
     return out
 
@@ -311,9 +300,9 @@ def _text(item: str | int | float, where: str) -> str:
     try:
         text = str(item)
     except ValueError:  # more digits than Python writes out
-        raise LaunchError(f"{where}: {_shown(item)} is too long to be an argument") from None
+        raise LaunchError(f"{where}: {shown(item)} is too long to be an argument") from None
     if "\x00" in text:
-        raise LaunchError(f"{where}: {_shown(text)} holds a NUL byte")
+        raise LaunchError(f"{where}: {shown(text)} holds a NUL byte")
     return text
 
 
@@ -326,7 +315,7 @@ def _node(
     name = raw.get("name")
     if not isinstance(name, str) or not _NAME.fullmatch(name):
         raise LaunchError(
-            f"{where}: 'name' must be 1-64 letters, digits, '_', '.' or '-', got {_shown(name)}"
+            f"{where}: 'name' must be 1-64 letters, digits, '_', '.' or '-', got {shown(name)}"
         )
     where = f"{source}: node {name!r}"
     _unknown(raw, _NODE_KEYS, where)
@@ -336,7 +325,7 @@ def _node(
     except (ValueError, TypeError):  # not a value, or unhashable
         raise LaunchError(
             f"{where}: 'restart' must be one of {[r.value for r in Restart]}, got "
-            f"{_shown(restart_raw)}"
+            f"{shown(restart_raw)}"
         ) from None
     max_restarts = raw.get("max_restarts")
     if max_restarts is not None and (
@@ -344,7 +333,7 @@ def _node(
     ):
         raise LaunchError(
             f"{where}: 'max_restarts' must be a whole number >= 0 (or left out: no limit), "
-            f"got {_shown(max_restarts)}"
+            f"got {shown(max_restarts)}"
         )
     env_raw = raw.get("env", {})
     if not isinstance(env_raw, dict):
@@ -352,9 +341,9 @@ def _node(
     env: dict[str, str] = {}
     for key, value in env_raw.items():
         if not isinstance(key, str) or not _ENV_NAME.fullmatch(key):
-            raise LaunchError(f"{where}: env name {_shown(key)} is not a valid variable name")
+            raise LaunchError(f"{where}: env name {shown(key)} is not a valid variable name")
         if isinstance(value, bool) or not isinstance(value, str | int | float):
-            raise LaunchError(f"{where}: env {key} must be a string or number, got {_shown(value)}")
+            raise LaunchError(f"{where}: env {key} must be a string or number, got {shown(value)}")
         env[key] = _text(value, f"{where}: env {key}")
     has_kind, has_command = "kind" in raw, "command" in raw
     if has_kind == has_command:
@@ -370,7 +359,7 @@ def _node(
     kind = raw["kind"]
     args = _strings(raw.get("args", []), f"{where}: 'args'")
     if not isinstance(kind, str) or kind not in kinds:
-        raise LaunchError(f"{where}: unknown kind {_shown(kind)}; the kinds are {list(kinds)}")
+        raise LaunchError(f"{where}: unknown kind {shown(kind)}; the kinds are {list(kinds)}")
     try:
         kinds[kind](args)
     except ValueError as error:

@@ -70,6 +70,7 @@ from cobench.runtime.rosbridge.session import (
 from cobench.runtime.tasktree.client import sign_request
 from cobench.runtime.tasktree.manager import ADJUST
 from cobench.runtime.tasktree.messages import AdjustRequest
+from cobench.validation import shown
 
 __all__ = [
     "CLIENT_TOPICS",
@@ -334,12 +335,12 @@ class RosbridgeGateway:
             if raw_id is not None and (
                 not isinstance(raw_id, str | int) or isinstance(raw_id, bool)
             ):
-                raise _Refused(f"'id' must be a string or an integer, got {_shown(raw_id)}")
+                raise _Refused(f"'id' must be a string or an integer, got {shown(raw_id)}")
             request_id = raw_id
             op = message.get("op")
             handler = self._ops.get(op) if isinstance(op, str) else None
             if handler is None:
-                what = "has no 'op'" if op is None else f"has an unknown op {_shown(op)}"
+                what = "has no 'op'" if op is None else f"has an unknown op {shown(op)}"
                 raise _Refused(f"the message {what}; expected one of {', '.join(OPS)}")
             handler(session, message, request_id)
         except _Refused as refusal:
@@ -369,7 +370,7 @@ class RosbridgeGateway:
         compression = message.get("compression")
         if compression not in (None, "none"):
             raise _Refused(
-                f"subscribe: compression {_shown(compression)} is not supported; use 'none' "
+                f"subscribe: compression {shown(compression)} is not supported; use 'none' "
                 "(messages are JSON text)"
             )
         sub = session.subscriptions.get(topic)
@@ -404,12 +405,12 @@ class RosbridgeGateway:
         topic = _text(message, "topic", "unsubscribe", "the topic subscribed to")
         sub = session.subscriptions.get(topic)
         if sub is None:
-            raise _Refused(f"unsubscribe: not subscribed to {_shown(topic)}", level="warning")
+            raise _Refused(f"unsubscribe: not subscribed to {shown(topic)}", level="warning")
         if rid is None:
             self._drop_subscription(session, topic)
         elif rid not in sub.ids:
             raise _Refused(
-                f"unsubscribe: no subscription to {topic} has id {_shown(rid)}", level="warning"
+                f"unsubscribe: no subscription to {topic} has id {shown(rid)}", level="warning"
             )
         elif sub.remove(rid):
             self._drop_subscription(session, topic)
@@ -419,7 +420,7 @@ class RosbridgeGateway:
         spec = find_topic(self.topics, topic)
         if spec is None:
             known = ", ".join(spec.label for spec in self.topics)
-            raise _Refused(f"{op}: unknown topic {_shown(topic)}; the topics bridged are {known}")
+            raise _Refused(f"{op}: unknown topic {shown(topic)}; the topics bridged are {known}")
         return spec
 
     def _add_route(self, session: ClientSession, sub: TopicSubscription) -> None:
@@ -484,7 +485,7 @@ class RosbridgeGateway:
         if spec is None:
             allowed = ", ".join(spec.label for spec in self.client_topics) or "none"
             raise _Refused(
-                f"{op}: clients may not publish to {_shown(topic)}; the topics open to clients are "
+                f"{op}: clients may not publish to {shown(topic)}; the topics open to clients are "
                 f"{allowed}"
             )
         return spec
@@ -502,7 +503,7 @@ class RosbridgeGateway:
         topic = _text(message, "topic", "unadvertise", "the topic advertised")
         ids = session.advertised.get(topic)
         if ids is None:
-            raise _Refused(f"unadvertise: {_shown(topic)} is not advertised", level="warning")
+            raise _Refused(f"unadvertise: {shown(topic)} is not advertised", level="warning")
         ids.discard(rid)
         if rid is None or not ids:
             del session.advertised[topic]
@@ -549,7 +550,7 @@ class RosbridgeGateway:
         try:
             if service not in self.services:
                 raise _Refused(
-                    f"call_service: unknown service {_shown(service)}; the services open to "
+                    f"call_service: unknown service {shown(service)}; the services open to "
                     f"clients are {', '.join(self.services) or 'none'}"
                 )
             args = message.get("args")
@@ -583,7 +584,7 @@ class RosbridgeGateway:
             allowed = ", ".join(repr(a) for a in sorted(keys)) or "none"
             raise _Refused(
                 f"call_service {ADJUST}: clients of this gateway may not act as agent "
-                f"{_shown(agent)}; the agents they may act as are {allowed}"
+                f"{shown(agent)}; the agents they may act as are {allowed}"
             )
         try:
             request = msgspec.convert({**args, "issued": None, "mac": None}, AdjustRequest)
@@ -619,7 +620,7 @@ class RosbridgeGateway:
         level = message.get("level")
         if not isinstance(level, str) or level not in STATUS_LEVELS:  # a list is unhashable
             raise _Refused(
-                f"set_level: 'level' must be one of {', '.join(STATUS_LEVELS)}, got {_shown(level)}"
+                f"set_level: 'level' must be one of {', '.join(STATUS_LEVELS)}, got {shown(level)}"
             )
         session.status_level = STATUS_LEVELS[level]
 
@@ -639,7 +640,7 @@ def _service_response(service: str, values: Any, result: bool, rid: RequestId) -
 def _text(message: dict[str, Any], field: str, op: str, expected: str) -> str:
     value = message.get(field)
     if not isinstance(value, str) or not value:
-        got = "nothing" if value is None else _shown(value)
+        got = "nothing" if value is None else shown(value)
         raise _Refused(f"{op} needs '{field}': {expected}, got {got}")
     return value
 
@@ -655,7 +656,7 @@ def _count(message: dict[str, Any], field: str, op: str, unit: str) -> int:
     if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_COUNT:
         raise _Refused(
             f"{op}: '{field}' must be a whole number of {unit} in [0, {MAX_COUNT}], got "
-            f"{_shown(value)}"
+            f"{shown(value)}"
         )
     return value
 
@@ -669,7 +670,7 @@ def _subscription_type(message: dict[str, Any], spec: TopicSpec, topic: str) -> 
     wanted = spec.type_for(given) if isinstance(given, str) else None
     if wanted is None:
         kinds = " or ".join(spec.types)
-        raise _Refused(f"topic {topic} carries {kinds}, not {_shown(given)}")
+        raise _Refused(f"topic {topic} carries {kinds}, not {shown(given)}")
     return wanted
 
 
@@ -678,20 +679,7 @@ def _check_type(message: dict[str, Any], spec: TopicSpec, topic: str) -> None:
     if given is None or given == "":
         raise _Refused(f"{message.get('op')} {topic} needs 'type': {spec.type}")
     if not isinstance(given, str) or canonical_type(given) != canonical_type(spec.type):
-        raise _Refused(f"topic {topic} carries {spec.type}, not {_shown(given)}")
-
-
-_SHOWN = 80
-"""Characters of a client's value quoted back in a refusal."""
-
-
-def _shown(value: object) -> str:
-    """``repr(value)`` for a refusal, cut to a readable length: a client that sent a megabyte
-    of topic name gets told what was wrong, not its megabyte back."""
-    text = repr(value)
-    if len(text) <= _SHOWN:
-        return text
-    return f"{text[: _SHOWN - 20]}... ({len(text)} characters)"
+        raise _Refused(f"topic {topic} carries {spec.type}, not {shown(given)}")
 
 
 def _line(error: BaseException) -> str:
@@ -710,5 +698,5 @@ def _check_name(name: str, op: str) -> None:
     if not ok:
         raise _Refused(
             f"{op}: topic names look like '/task_tree/state' (slash-separated words of letters, "
-            f"digits and '_', each not starting with a digit), got {_shown(name)}"
+            f"digits and '_', each not starting with a digit), got {shown(name)}"
         )
