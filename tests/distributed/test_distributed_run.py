@@ -1,8 +1,8 @@
 """``cobench run ... --distributed``: every node its own process, supervised, and the same
 episode as the embedded run; a node killed with SIGKILL mid-episode is restarted and the
-episode goes on (the world waits for it: sim time does not pass). A killed manager or
-simulator leaves the episode unchanged (the manager from SQLite, the simulator from its
-journal); a new executive or social force node starts afresh, so the episode completes."""
+episode goes on (the world waits for it: sim time does not pass), unchanged: the manager
+comes back from SQLite, the simulator and the executive from their journals, the social
+force node from the simulator's hand history."""
 
 from __future__ import annotations
 
@@ -179,50 +179,54 @@ def test_a_distributed_recording_that_cannot_be_written_starts_nothing(tmp_path:
     assert "[launch]" not in done.stderr
 
 
-def _kill_mid_episode(run: DistributedRun, node: str) -> int:
+def _kill_mid_episode(run: DistributedRun, node: str, after: float = 1.5) -> int:
     pid = run.pid(node)
     run.wait_for_line("[sim] sim node ready")
-    # The episode is under way, with the right arm on its first skill (fig5 takes about 5 s
-    # of wall time). A restart in the middle of the push that follows does not recover yet:
-    # the new executive fails the push it finds held by its predecessor and the episode stalls.
-    time.sleep(1.5)
+    # The episode is under way (fig5 takes about 5 s of wall time): 1.5 s in, the right arm
+    # is on its first skill; 3 s in, the push that follows.
+    time.sleep(after)
     assert run.process.poll() is None, "the episode ended before the kill"
     os.kill(pid, signal.SIGKILL)
     return pid
 
 
-@pytest.mark.parametrize("node", ["taskmanager", "sim"])
-def test_a_killed_manager_or_simulator_comes_back_and_the_episode_is_unchanged(
-    node: str, distributed: Callable[..., DistributedRun]
+COMES_BACK = {
+    "taskmanager": None,  # from SQLite: nothing to say
+    "sim": "[sim] sim: replayed the episode to t=",
+    "executive": "[executive] executive: made ",
+    "social-force": "[social-force] social-force: took ",
+}
+
+
+@pytest.mark.parametrize(
+    ("node", "after"),
+    [
+        ("taskmanager", 1.5),
+        ("sim", 1.5),
+        ("executive", 1.5),
+        ("executive", 3.0),
+        ("social-force", 1.5),
+        ("social-force", 3.0),
+    ],
+)
+def test_a_node_killed_mid_episode_comes_back_and_the_episode_is_unchanged(
+    node: str, after: float, distributed: Callable[..., DistributedRun]
 ) -> None:
     run = distributed("fig5", "--seed", "0")
-    killed = _kill_mid_episode(run, node)
+    killed = _kill_mid_episode(run, node, after)
     out = run.result()
     entry = _by_name(out)[node]
     assert entry["restarts"] == 1
     assert entry["pids"][0] == killed
     assert any(f"{node} exited with signal SIGKILL" in line for line in run.lines)
-    if node == "sim":  # the new simulator replayed its journal to where the dead one was
-        assert any("[sim] sim: replayed the episode to t=" in line for line in run.lines)
+    said = COMES_BACK[node]
+    if said is not None:  # the new node took up where the dead one was
+        assert any(said in line for line in run.lines), "\n".join(run.lines)
     out.pop("processes")
     # Nothing acknowledged was lost and nothing applied twice: requests were asked again
-    # under their ids, and the world waited, so the episode is the embedded one.
+    # under their ids, the world waited, and each new node resumed the dead one's state
+    # (the manager from SQLite, the simulator and the executive from their journals, the
+    # social force node from the simulator's hand history), so the episode is the embedded one.
     embedded = _embedded("fig5", 0)
     log = "\n".join(line for line in run.lines if not line.startswith("[launch] started"))
     assert json.dumps(out) == json.dumps(embedded), f"{_first_difference(out, embedded)}\n{log}"
-
-
-@pytest.mark.parametrize("node", ["executive", "social-force"])
-def test_a_killed_node_is_restarted_and_the_episode_completes(
-    node: str, distributed: Callable[..., DistributedRun]
-) -> None:
-    run = distributed("fig5", "--seed", "0")
-    killed = _kill_mid_episode(run, node)
-    out = run.result()
-    entry = _by_name(out)[node]
-    assert entry["restarts"] >= 1
-    assert entry["pids"][0] == killed
-    assert out["completed"], out["events"]
-    assert out["metrics"]["conflicts"] == 0
-    done = [e for e in out["events"] if e["type"] == "complete" and e["agent"] == "task_tree"]
-    assert done, "the task tree never completed"

@@ -224,3 +224,51 @@ def test_a_simulator_started_again_any_time_sees_the_answers_it_would_have(
         assert len(counter.calls) == done + len(requests) - kept
     finally:
         bus.close()
+
+
+def test_requests_taken_are_journaled_and_handed_back_in_order_when_reopened(
+    bus: InProcessBus, tmp_path: Path
+) -> None:
+    path = tmp_path / "executive.journal"
+    first = JournalBus(bus, path, EPISODE)
+    first.receive("/tick", b"one")
+    first.receive("/other", b"\x00binary")
+    first.receive("/tick", b"two")
+    first.close()
+    again = JournalBus(bus, path, EPISODE)
+    assert again.resumed
+    assert (again.replayed, again.taken) == (0, 3)
+    assert again.received("/tick") == [b"one", b"two"]
+    assert again.received("/other") == [b"\x00binary"]
+    assert not again.replaying  # requests are the node's to make again, not the bus's
+    again.close()
+
+
+def test_a_damaged_request_line_is_refused_with_its_line(bus: InProcessBus, tmp_path: Path) -> None:
+    path = tmp_path / "executive.journal"
+    journal = JournalBus(bus, path, EPISODE)
+    journal.receive("/tick", b"one")
+    journal.close()
+    path.write_bytes(path.read_bytes() + b'{"received": "/tick", "payload": "not base64!"}\n')
+    with pytest.raises(JournalError, match=r"line 3 is not a journal entry: payload is not base64"):
+        JournalBus(bus, path, EPISODE)
+
+
+def test_an_answer_got_another_way_is_journaled_and_replayed(
+    bus: InProcessBus, tmp_path: Path
+) -> None:
+    path = tmp_path / "executive.journal"
+    fetched: list[bytes] = []
+
+    def fetch() -> bytes:
+        fetched.append(b"x")
+        return f"estimate {len(fetched)}".encode()
+
+    first = JournalBus(bus, path, EPISODE)
+    assert first.recall("/estimate", b"(1, 0.9)", fetch) == b"estimate 1"
+    first.close()
+    again = JournalBus(bus, path, EPISODE)
+    assert again.recall("/estimate", b"(1, 0.9)", fetch) == b"estimate 1"  # not fetched again
+    assert again.recall("/estimate", b"(2, 1.9)", fetch) == b"estimate 2"
+    assert len(fetched) == 2
+    again.close()

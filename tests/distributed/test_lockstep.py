@@ -194,3 +194,131 @@ def test_the_node_kinds_offer_every_scenario_and_policy() -> None:
             for policy in Policy:
                 args = parser.parse_args([kind, name, "--policy", policy.value])
                 assert (args.scenario, args.policy) == (name, policy.value)
+
+
+def _at(bus: InProcessBus, t: float, then: Any) -> Any:
+    """Call ``then()`` once, from the simulator's thread, at the first tick at or after ``t``."""
+    from cobench.runtime.clock import CLOCK_TOPIC, decode_clock
+
+    done: list[bool] = []
+
+    def watch(payload: bytes) -> None:
+        if not done and decode_clock(payload) >= t:
+            done.append(True)
+            then()
+
+    return bus.subscribe(CLOCK_TOPIC, watch)
+
+
+def _cut_to_the_middle_of_the_last_tick(journal: Path) -> None:
+    """Leave the journal as a kill in the middle of its last tick would: the tick's request
+    and its first answer (if any), nothing after."""
+    lines = journal.read_bytes().splitlines(keepends=True)
+    last = max(k for k, line in enumerate(lines) if line.startswith(b'{"received"'))
+    after = [k for k in range(last + 1, len(lines)) if lines[k].startswith(b'{"service"')]
+    journal.write_bytes(b"".join(lines[: (after[0] + 1) if after else last + 1]))
+
+
+@pytest.mark.parametrize("when", [2.0, 6.5])
+@pytest.mark.parametrize("mid_tick", [False, True])
+def test_an_executive_started_again_on_its_journal_leaves_the_episode_as_it_was(
+    parts: Any, tmp_path: Path, when: float, mid_tick: bool
+) -> None:
+    bus, _, _ = parts
+    config = ScenarioConfig("fig5", seed=0)
+    force = SocialForceNode(bus, "human", social_force_params(config), sim_time=True)
+    journal = tmp_path / "executive.journal"
+    hosts = [start_executive(bus, config, journal)]
+
+    def kill_and_restart() -> None:
+        hosts[-1].close()  # the dead one says nothing more; its journal stays
+        if mid_tick:
+            _cut_to_the_middle_of_the_last_tick(journal)
+        hosts.append(start_executive(bus, config, journal))
+
+    watch = _at(bus, when, kill_and_restart)
+    try:
+        resumed = SimRun(bus, config, startup=10.0).run().to_dict()
+    finally:
+        watch.close()
+        hosts[-1].close()
+        force.close()
+    assert len(hosts) == 2
+    assert hosts[1].resumed > 0
+    assert hosts[1].first is not None
+    assert json.dumps(resumed) == json.dumps(run_scenario(config).to_dict())
+
+
+def test_an_executive_does_not_resume_against_a_fresh_manager(parts: Any, tmp_path: Path) -> None:
+    bus, _, new_manager = parts
+    config = ScenarioConfig("fig5", seed=0, policy=Policy.RANDOM, max_time=8.0)
+    journal = tmp_path / "executive.journal"
+    host = start_executive(bus, config, journal)
+    run = SimRun(bus, config, startup=10.0)
+    watch = _at(bus, 4.0, run.stop)
+    run.run()
+    watch.close()
+    host.close()
+    new_manager()
+    with pytest.raises(RuntimeError, match=r"tree is at version 0, but .* saw it at version [1-9]"):
+        start_executive(bus, config, journal)
+
+
+@pytest.mark.parametrize("when", [2.0, 6.5])
+def test_a_social_force_node_started_again_leaves_the_episode_as_it_was(
+    parts: Any, when: float
+) -> None:
+    """The node is gone for a second of wall time while the world goes on to the next
+    decision and stops there; the new one takes the hand's history from the simulator."""
+    import threading
+
+    bus, _, _ = parts
+    config = ScenarioConfig("fig5", seed=0)
+    params = social_force_params(config)
+    nodes = [SocialForceNode(bus, "human", params, sim_time=True)]
+    host = start_executive(bus, config)
+
+    def restart() -> None:
+        nodes.append(SocialForceNode(bus, "human", params, sim_time=True))
+
+    def kill() -> None:
+        nodes[-1].close()
+        threading.Timer(1.0, restart).start()
+
+    watch = _at(bus, when, kill)
+    try:
+        resumed = SimRun(bus, config, startup=10.0).run().to_dict()
+    finally:
+        watch.close()
+        host.close()
+        for node in nodes:
+            node.close()
+    assert len(nodes) == 2
+    assert nodes[1].restored > 0
+    assert json.dumps(resumed) == json.dumps(run_scenario(config).to_dict())
+
+
+def test_a_tick_with_one_bad_arm_is_refused_and_no_arm_changes(parts: Any) -> None:
+    import numpy as np
+
+    from cobench.robot.command_state import CommandState
+    from cobench.runtime.codec import encode
+    from cobench.runtime.distributed import ArmState, TickRequest
+
+    bus, _, _ = parts
+    host = start_executive(bus, ScenarioConfig("fig5", seed=0, policy=Policy.RANDOM))
+    try:
+        holding = CommandState.holding(0.0, np.zeros(5), 0.01).to_dict()
+        good = ArmState([0.0] * 5, 0.01, False, [0.1, 0.2, 0.3], holding, 0.0)
+        bad = ArmState([0.0] * 4, 0.01, False, [0.1, 0.2, 0.3], holding, 0.0)
+        names = sorted(host.arms)
+        request = TickRequest(
+            1, 0.0, None, 0.0, None, {}, dict(zip(names, [good, bad], strict=True)), {}
+        )
+        reply = decode(bus.call(tick_service("robot"), encode(request), 5.0), TickReply)
+        assert not reply.ok
+        assert "expected 5 finite joint angles" in reply.error
+        assert host.ticks == 0
+        assert not any(arm.synced for arm in host.arms.values())
+    finally:
+        host.close()

@@ -58,7 +58,9 @@ class ExecutiveNodeOptions:
     Attributes:
         episode: what it plays (the sim node's).
         bus: where it joins the bus.
+        journal: its ticks' journal, resumed by an executive node started again on it.
     """
 
     episode: EpisodeOptions
     bus: BusOptions
+    journal: Path | None = None

@@ -232,6 +232,13 @@ def add_scenario_kinds(kinds: argparse._SubParsersAction[argparse.ArgumentParser
         "for each tick. Takes the sim node's scenario arguments.",
     )
     add_scenario_arguments(executive)
+    executive.add_argument(
+        "--journal",
+        type=Path,
+        help="its ticks' journal: an executive node started again on it (after a crash) "
+        "makes the dead one's ticks again and goes on where it was; a journal of another "
+        "episode is refused",
+    )
     bus_arguments(executive)
     executive.set_defaults(handler=run_executive)
 
@@ -386,4 +393,5 @@ def run_executive(args: argparse.Namespace) -> int:
     """``cobench node executive``."""
     from cobench.scenarios.distributed.executive_node import run_executive_node
 
-    return run_executive_node(ExecutiveNodeOptions(episode_options(args), bus_options(args)))
+    options = ExecutiveNodeOptions(episode_options(args), bus_options(args), args.journal)
+    return run_executive_node(options)

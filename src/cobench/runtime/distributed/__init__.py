@@ -4,7 +4,9 @@ The simulator node is the clock: it publishes ``/clock`` and steps the executive
 lockstep call (:mod:`~cobench.runtime.distributed.lockstep`); the executive drives the
 simulator's arms through :class:`RemoteArm` and decides on the social force node's estimate
 for the very tick (:class:`ForceFeed`); the simulator journals what it hears
-(:class:`JournalBus`), so that, killed, it is started again and goes on.
+(:class:`JournalBus`), so that, killed, it is started again and goes on; so does the
+executive (its ticks and their answers), and the simulator keeps the hand's recent samples
+for a social force node that starts again.
 ``cobench run --distributed`` puts the pieces together
 (``cobench.scenarios.distributed``).
 """
@@ -21,6 +23,7 @@ from cobench.runtime.distributed.lockstep import (
     status_service,
     tick_service,
 )
+from cobench.runtime.distributed.resume import check_same_manager, manager_version
 from cobench.runtime.tasktree.patient import PatientTaskTree
 
 __all__ = [
@@ -36,6 +39,8 @@ __all__ = [
     "TickReply",
     "TickRequest",
     "arm_state",
+    "check_same_manager",
+    "manager_version",
     "status_service",
     "tick_service",
 ]

@@ -13,9 +13,15 @@ answer was lost with the process is simply asked again, which the executive (sam
 and the manager (same request id: see :meth:`JournalBus.request_ids`) answer as before. A
 message sent just before the kill, not yet counted, is sent again: once, with its own stamp.
 
+The executive node keeps a journal too: besides the answers to its calls (the manager's
+replies, the social force estimates it decided on: :meth:`JournalBus.recall`) it journals each
+tick request it takes (:meth:`JournalBus.receive`), so that a new executive makes the dead
+one's ticks again, from the same answers, and is where it was.
+
 One JSON object per line: a header (``format``, the episode, a nonce), then one entry per
-answered call (``service``, the request's digest, the reply in base64), ``{"published": n}``
-after each message sent, and ``{"ended": true}`` once the episode is over (:meth:`JournalBus.end`).
+answered call (``service``, the request's digest, the reply in base64), ``{"received":
+service, "payload": base64}`` for each request taken, ``{"published": n}`` after each message
+sent, and ``{"ended": true}`` once the episode is over (:meth:`JournalBus.end`).
 A line cut short by the kill is dropped. A journal of another episode, or of one that ended,
 is refused, so a new run never replays an old one.
 """
@@ -99,6 +105,8 @@ class _Journal:
 
     header: dict[str, Any]
     entries: list[Entry]
+    received: list[tuple[str, bytes]]
+    """Requests taken, in order: (service, payload)."""
     published: int
     """Messages the simulator had published (the last count written)."""
     ended: bool
@@ -127,6 +135,7 @@ def _read(path: Path) -> _Journal | None:
     if not isinstance(nonce, str) or not nonce:
         raise JournalError(f"{path}: the header has no nonce (request ids are made from it)")
     entries: list[Entry] = []
+    received: list[tuple[str, bytes]] = []
     published, ended = 0, False
     for number, line in enumerate(lines[1:], start=2):
         try:
@@ -138,11 +147,24 @@ def _read(path: Path) -> _Journal | None:
                 published = count
             elif record == {"ended": True}:
                 ended = True
+            elif isinstance(record, dict) and set(record) == {"received", "payload"}:
+                received.append(_received(record))
             else:
                 entries.append(Entry.from_record(record))
         except ValueError as error:
             raise JournalError(f"{path}: line {number} is not a journal entry: {error}") from None
-    return _Journal(header, entries, published, ended, complete)
+    return _Journal(header, entries, received, published, ended, complete)
+
+
+def _received(record: dict[str, Any]) -> tuple[str, bytes]:
+    """A ``received`` line's (service, payload); ``ValueError`` if it is not one."""
+    service, payload = record["received"], record["payload"]
+    if not isinstance(service, str) or not isinstance(payload, str):
+        raise ValueError(f"received and payload must be strings, got {record!r}")
+    try:
+        return service, base64.b64decode(payload, validate=True)
+    except ValueError as error:
+        raise ValueError(f"payload is not base64: {error}") from None
 
 
 class JournalBus:
@@ -166,6 +188,8 @@ class JournalBus:
         found = _read(path)
         self._entries: list[Entry] = []
         """The journal's answers when it was opened, replayed in order."""
+        self._received: list[tuple[str, bytes]] = []
+        """The requests the journal had taken when it was opened."""
         self._next = 0
         """The entry the next replayed call takes."""
         self._published = 0
@@ -186,10 +210,13 @@ class JournalBus:
                 )
             self.nonce = str(found.header["nonce"])
             self._entries = found.entries
+            self._received = found.received
             self._published = found.published
             os.truncate(path, found.complete)
         self.replayed = len(self._entries)
         """Calls the journal had answered when it was opened (0: a fresh start)."""
+        self.taken = len(self._received)
+        """Requests the journal had taken when it was opened."""
         self.to_suppress = self._published
         """Messages the dead simulator had published, not to be published again."""
         self.suppressed = 0
@@ -200,8 +227,9 @@ class JournalBus:
 
     @property
     def resumed(self) -> bool:
-        """Whether the journal had answers when opened: the episode is being resumed."""
-        return self.replayed > 0
+        """Whether the journal had answers or requests when opened: the episode is being
+        resumed."""
+        return self.replayed > 0 or self.taken > 0
 
     @property
     def replaying(self) -> bool:
@@ -212,6 +240,17 @@ class JournalBus:
     def answers(self, service: str) -> list[bytes]:
         """The journal's answers to ``service`` when it was opened, in order."""
         return [entry.reply for entry in self._entries if entry.service == service]
+
+    def received(self, service: str) -> list[bytes]:
+        """The requests to ``service`` the journal had taken when it was opened, in order."""
+        return [payload for name, payload in self._received if name == service]
+
+    def receive(self, service: str, payload: bytes) -> None:
+        """Journal a request taken on ``service`` (before it is acted on: a new node acts on
+        it again, from the same answers)."""
+        record = {"received": service, "payload": base64.b64encode(payload).decode("ascii")}
+        with self._lock:
+            self._write(_line(record))
 
     def request_ids(self) -> Callable[[], str]:
         """Request ids for the task tree that are the same in a replay: ``<nonce>-<n>``, the
@@ -240,6 +279,11 @@ class JournalBus:
     def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
         """The journal's answer while replaying (``JournalDivergenceError`` if this is not the
         call it answered), else the inner bus's answer, journaled before it is returned."""
+        return self.recall(service, request, lambda: self.bus.call(service, request, timeout))
+
+    def recall(self, service: str, request: bytes, fetch: Callable[[], bytes]) -> bytes:
+        """Like :meth:`call`, for an answer that ``fetch`` gets some other way (an estimate
+        that came on a topic): the journal's while replaying, else ``fetch()``'s, journaled."""
         digest = request_digest(request)
         with self._lock:
             if self._next < self.replayed:
@@ -249,13 +293,13 @@ class JournalBus:
                     raise JournalDivergenceError(
                         f"replayed call {self._next} of {self.replayed} is {service} (request "
                         f"{digest}), but the journal answered {entry.service} (request "
-                        f"{entry.request}) there: this simulator did not replay the same "
+                        f"{entry.request}) there: this node did not replay the same "
                         "episode"
                     )
                 if self._next == self.replayed:
                     log.info("journal %s replayed (%d calls): live", self.path, self.replayed)
                 return entry.reply
-        reply = self.bus.call(service, request, timeout)
+        reply = fetch()
         with self._lock:
             self._write(Entry(service, digest, reply).to_line())
         return reply

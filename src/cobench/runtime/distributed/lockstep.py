@@ -12,10 +12,21 @@ simulator's process, to the bit.
 
 Faults. The simulator asks again (same ``seq``) until the executive answers, so an executive
 that restarts (``kill -9`` under ``cobench launch``) just stops the world for as long: sim time
-does not pass. A repeated ``seq`` gets the answer already given. A new executive reconciles
-before it serves: it stops every arm on its first tick and gives back the roles the task tree
-says its agent holds (failing the skill nodes it had under way), so it starts from what the
-manager knows rather than from what a dead process believed.
+does not pass. A repeated ``seq`` gets the answer already given.
+
+An executive with a journal (:class:`~cobench.runtime.distributed.JournalBus` on its bus)
+journals every tick request before it acts on it, and every answer it acts on (the manager's
+replies, the social force estimates). A new executive on the dead one's journal makes those
+ticks again before it serves, each call answered from the journal, so it holds the same jobs,
+roles and beliefs; its first live tick is the one the simulator is asking again. A request the
+dead executive had sent but whose answer it never journaled goes out again under the same id,
+and the manager answers it as before. The episode is the one the dead executive would have
+made.
+
+Without a journal, a new executive reconciles before it serves: it stops every arm on its
+first tick and gives back the roles the task tree says its agent holds (failing the skill
+nodes it had under way), so it starts from what the manager knows rather than from what a
+dead process believed. The episode completes, but it is not the one it would have been.
 """
 
 from __future__ import annotations
@@ -35,6 +46,7 @@ from cobench.robot.command_state import CommandState
 from cobench.runtime.bus import Bus, Reply, ServiceUnavailableError, Subscription
 from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.distributed.arms import ArmState, RemoteArm
+from cobench.runtime.distributed.journal import JournalBus
 from cobench.runtime.executive import (
     ArmReading,
     CooperativeExecutive,
@@ -244,6 +256,12 @@ class ExecutiveHost:
         tree: the task tree the executive uses (for reconciling on the first tick).
         force: gives the force at ``(t, sample_t)``; None: no force (the random baseline).
         status: extra fields of the status answer (the configuration it runs).
+        journal: the journal of this executive's ticks (the bus ``tree`` and ``force`` call
+            through): a host started on a dead one's journal resumes its ticks
+            (:meth:`start`). None: a new host reconciles instead.
+
+    Nothing is served until :meth:`start` (so whatever watches the executive, such as a
+    decision publisher, is attached before a resumed host makes its ticks again).
     """
 
     def __init__(
@@ -256,8 +274,10 @@ class ExecutiveHost:
         *,
         force: Callable[[float, float | None], ForceFn] | None = None,
         status: Mapping[str, Any] | None = None,
+        journal: JournalBus | None = None,
     ) -> None:
         self.bus = bus
+        self.journal = journal
         self.agent = agent
         self.tree = tree
         self.arms = {name: RemoteArm(name) for name in arms}
@@ -269,24 +289,63 @@ class ExecutiveHost:
         self.request: TickRequest | None = None
         """The tick being made (or the last one)."""
         self.first: TickRequest | None = None
-        """The first tick this host made (``seq`` above 1: it took over an episode)."""
+        """The first tick this host was asked for (``seq`` above 1: it took over an
+        episode; the ticks it resumed from its journal do not count)."""
+        self.resumed = 0
+        """Ticks made again from the journal when the host started."""
+        self._replaying = False
         self._last: tuple[int, bytes] | None = None
         self._queue: queue.Queue[tuple[bytes, Reply] | None] = queue.Queue()
         self._worker = threading.Thread(target=self._work, name=f"executive-{agent}", daemon=True)
+        self._services: list[Subscription] = []
+
+    @property
+    def replaying(self) -> bool:
+        """Whether the host is making a dead executive's ticks again (:meth:`start`)."""
+        return self._replaying
+
+    def start(self) -> ExecutiveHost:
+        """Resume the journal's ticks, if any, then serve; returns the host."""
+        if self.journal is not None and self.journal.resumed:
+            self._resume(self.journal)
         self._worker.start()
-        self._services: list[Subscription] = [
-            bus.serve(
-                tick_service(agent), lambda payload, reply: self._queue.put((payload, reply))
+        self._services = [
+            self.bus.serve(
+                tick_service(self.agent), lambda payload, reply: self._queue.put((payload, reply))
             ),
-            bus.serve(status_service(agent), self._on_status),
+            self.bus.serve(status_service(self.agent), self._on_status),
         ]
+        return self
+
+    def _resume(self, journal: JournalBus) -> None:
+        """Make the journal's ticks again, in order, from its answers."""
+        self._replaying = True
+        try:
+            for payload in journal.received(tick_service(self.agent)):
+                request = decode(payload, TickRequest, max_bytes=MAX_TICK_BYTES)
+                self._sync(request)
+                if self.resumed == 0:
+                    self._reconcile()  # as the journal's first executive did
+                self._last = (request.seq, self._tick(request))
+                self.resumed += 1
+        finally:
+            self._replaying = False
+        if self._last is not None:
+            log.warning(
+                "executive %s: resumed %d ticks from %s, to tick %d",
+                self.agent,
+                self.resumed,
+                journal.path,
+                self._last[0],
+            )
 
     def close(self) -> None:
         """Stop serving."""
         for service in self._services:
             service.close()
-        self._queue.put(None)
-        self._worker.join(timeout=2.0)
+        if self._worker.is_alive():
+            self._queue.put(None)
+            self._worker.join(timeout=2.0)
 
     def _on_status(self, payload: bytes, reply: Reply) -> None:
         reply(encode({"agent": self.agent, "ready": True, "ticks": self.ticks, **self.status}))
@@ -327,15 +386,30 @@ class ExecutiveHost:
             )
         try:
             for name, state in request.arms.items():
-                self.arms[name].sync(state)
+                RemoteArm(name, self.arms[name].arm).sync(state)  # checked before any change
         except ValueError as error:
             return encode(TickReply(seq=request.seq, ok=False, error=str(error)))
+        if self.journal is not None:
+            self.journal.receive(tick_service(self.agent), payload)
+        self._sync(request)
+        if self.first is None:
+            self.first = request
+            if self.resumed == 0:
+                self._reconcile()
+        answer = self._tick(request)
+        self._last = (request.seq, answer)
+        return answer
+
+    def _sync(self, request: TickRequest) -> None:
+        """Bring the arms and the world to the tick's (a checked request)."""
+        for name, state in request.arms.items():
+            self.arms[name].sync(state)
         self.world.clear()
         self.world.update(request.world)
         self.request = request
-        if self.first is None:
-            self.first = request
-            self._reconcile()
+
+    def _tick(self, request: TickRequest) -> bytes:
+        """Tick the executive at ``request`` (synced) and encode the reply."""
         force = zero_force if self.force is None else self.force(request.t, request.sample_t)
         senses = Senses(
             request.t,
@@ -351,7 +425,7 @@ class ExecutiveHost:
         for arm in self.arms:
             job = executive.job(arm)
             jobs[arm] = None if job is None else (job[0].value, job[1])
-        answer = encode(
+        return encode(
             TickReply(
                 seq=request.seq,
                 events=events,
@@ -361,8 +435,6 @@ class ExecutiveHost:
                 done_order=list(executive.done_order),
             )
         )
-        self._last = (request.seq, answer)
-        return answer
 
     def _reconcile(self) -> None:
         """Before the first tick: arms that are still playing a command from an executive

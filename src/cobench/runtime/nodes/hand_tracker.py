@@ -15,6 +15,7 @@ from cobench.perception import CloudLike, HandTracker
 from cobench.runtime.bus import Bus
 from cobench.runtime.codec import encode
 from cobench.runtime.names import check_name
+from cobench.runtime.nodes.hand_history import HandHistory
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, Header, Point, Time
 
 log = logging.getLogger(__name__)
@@ -41,6 +42,8 @@ class HandTrackerNode:
         topic: the topic (default ``/hand/position``).
         stale_after: seconds (cloud time) without a detection before ``stale``.
         frame_id: the header's frame (the clouds' frame: the world).
+        history: where each message is also kept, for a node that starts late
+            (``cobench.runtime.nodes.hand_history``); None: not kept.
     """
 
     def __init__(
@@ -52,6 +55,7 @@ class HandTrackerNode:
         topic: str = HAND_TOPIC,
         stale_after: float = STALE_AFTER,
         frame_id: str = "world",
+        history: HandHistory | None = None,
     ) -> None:
         if not (math.isfinite(stale_after) and stale_after > 0):
             raise ValueError(
@@ -63,6 +67,7 @@ class HandTrackerNode:
         self.topic = check_name(topic)
         self.stale_after = stale_after
         self.frame_id = frame_id
+        self.history = history
         self._last_point: Point | None = None
         self._last_detection_t: float | None = None
         self.published = 0
@@ -106,6 +111,8 @@ class HandTrackerNode:
         else:
             stale = t - self._last_detection_t >= self.stale_after - 1e-9
             message = self._message(t, self._last_point, 0.0, stale)
+        if self.history is not None:
+            self.history.add(message)
         self.bus.publish(self.topic, encode(message), lossy=True)
         self.published += 1
         self.last = message

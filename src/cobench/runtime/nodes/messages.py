@@ -152,6 +152,35 @@ def social_force_topic(agent: str) -> str:
     return check_name(f"/social_force/{agent}")
 
 
+def social_force_estimate_service(agent: str) -> str:
+    """``/social_force/<agent>/estimate``: one estimate, asked for by its ``(t, newest)``."""
+    return check_name(f"/social_force/{agent}/estimate")
+
+
+class EstimateRequest(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    """Asks the social force node for its estimate ``(t, newest)``: the window ending at
+    ``t`` with the newest sample stamped ``newest`` (None: before any sample)."""
+
+    t: float
+    newest: float | None
+
+
+class EstimateReply(msgspec.Struct, frozen=True):
+    """The estimate asked for, or why not.
+
+    Attributes:
+        ok: whether ``estimate`` is the one asked for.
+        estimate: the estimate (as ``/social_force/<agent>`` carries it).
+        error: why not.
+        retry: the node may have it later (its samples do not reach ``newest`` yet).
+    """
+
+    ok: bool
+    estimate: SocialForceMessage | None = None
+    error: str = ""
+    retry: bool = False
+
+
 def _finite(values: Any, where: str) -> None:
     if isinstance(values, list):
         for v in values:
@@ -162,7 +191,11 @@ def _finite(values: Any, where: str) -> None:
 
 def decode_hand_position(payload: bytes) -> HandPosition:
     """Parse and check a ``/hand/position`` message (``MessageError`` if bad)."""
-    message = decode(payload, HandPosition)
+    return checked_hand_position(decode(payload, HandPosition))
+
+
+def checked_hand_position(message: HandPosition) -> HandPosition:
+    """``message`` if its point is finite (``MessageError`` if not)."""
     _finite([message.point.x, message.point.y, message.point.z], "point")
     return message
 

@@ -13,25 +13,37 @@ was sent in (the two topics are not ordered with each other) is published again 
 These messages are sent reliably (a lockstep executive waits for them); hardware streams stay
 lossy. A sample stamped with the newest one's instant again (a restarted simulator resending
 its tick) is dropped as a repeat.
+
+It also answers ``/social_force/<agent>/estimate`` (:class:`EstimateRequest`): the estimate
+``(t, newest)`` a lockstep executive needs, for one that missed its message (it was
+restarted, or the message is late). And it starts where a node that died would have been:
+before it listens to the clock it asks the hand's publisher for the samples it kept
+(:func:`~cobench.runtime.nodes.hand_history.fetch_hand_history`), so its window is the one it
+would have had, not an empty one.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
 
-from cobench.runtime.bus import Bus
-from cobench.runtime.codec import MessageError, encode
+from cobench.runtime.bus import Bus, Reply
+from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.names import check_name
+from cobench.runtime.nodes.hand_history import fetch_hand_history
 from cobench.runtime.nodes.messages import (
     HAND_TOPIC,
     EllipseMessage,
+    EstimateReply,
+    EstimateRequest,
     HandPosition,
     SocialForceMessage,
     decode_hand_position,
+    social_force_estimate_service,
     social_force_topic,
 )
 from cobench.socialforce import Ellipse, SocialForceEstimator, SocialForceParams
@@ -43,6 +55,9 @@ RESTART_AFTER = 1.0
 simulation): the estimator is cleared. A smaller step back is an out-of-order sample, dropped."""
 
 DEFAULT_PARAMS = SocialForceParams()
+
+RECENT = 512
+"""Published estimates kept for ``/social_force/<agent>/estimate`` (five seconds of ticks)."""
 
 
 def ellipse_message(ellipse: Ellipse | None) -> EllipseMessage | None:
@@ -62,6 +77,8 @@ class SocialForceNode:
         dims: 2 for the table plane (x, y of the hand), 3 for space.
         source: the topic of the agent's hand positions.
         sim_time: also publish at every ``/clock`` tick (simulation; see the module doc).
+        history: seconds to wait, at the start, for the hand's publisher to send the samples
+            it kept (None: start from no samples without asking).
     """
 
     def __init__(
@@ -73,6 +90,7 @@ class SocialForceNode:
         dims: int = 2,
         source: str = HAND_TOPIC,
         sim_time: bool = False,
+        history: float | None = 1.0,
     ) -> None:
         if dims not in (2, 3):
             raise ValueError(f"dims must be 2 (the table plane) or 3, got {dims!r}")
@@ -91,9 +109,16 @@ class SocialForceNode:
         """Samples dropped as repeats of the newest one's instant (same stamp)."""
         self.last: SocialForceMessage | None = None
         """The last message published."""
+        self.restored = 0
+        """Samples taken from the hand's history at the start."""
+        self._recent: OrderedDict[tuple[float, float | None], SocialForceMessage] = OrderedDict()
         self._lossy = not sim_time
-        self._subscription = bus.subscribe(self.source, self._on_payload)
         self._clock: Any = None
+        self._early: list[HandPosition] | None = [] if history is not None else None
+        self._subscription = bus.subscribe(self.source, self._on_payload)
+        if history is not None:
+            self._restore(fetch_hand_history(bus, self.source, history) or [])
+        self._service = bus.serve(social_force_estimate_service(agent), self._on_estimate)
         if sim_time:
             from cobench.runtime.clock import SimClock  # clock imports this package's messages
 
@@ -102,8 +127,60 @@ class SocialForceNode:
     def close(self) -> None:
         """Stop listening."""
         self._subscription.close()
+        self._service.close()
         if self._clock is not None:
             self._clock.close()
+
+    def _restore(self, history: list[HandPosition]) -> None:
+        """Take the publisher's kept samples, then those that came meanwhile, publishing
+        nothing (their estimates went out before this node was there)."""
+        with self._lock:
+            early, self._early = self._early or [], None
+            for sample in [*history, *early]:
+                newest = self.estimator.newest_time
+                if newest is not None and sample.t <= newest:
+                    continue  # in both, or older than the history's end
+                if not sample.stale and sample.confidence > 0:
+                    self.estimator.add(sample.t, sample.position()[: self.dims])
+                    self.restored += 1
+        if self.restored:
+            log.info(
+                "social force node (%s): took %d samples from the hand's history, to t=%.3f",
+                self.agent,
+                self.restored,
+                self.estimator.newest_time,
+            )
+
+    def _on_estimate(self, payload: bytes, reply: Reply) -> None:
+        try:
+            request = decode(payload, EstimateRequest)
+        except MessageError as error:
+            reply(encode(EstimateReply(False, error=f"invalid estimate request: {error}")))
+            return
+        reply(encode(self.estimate(request.t, request.newest)))
+
+    def estimate(self, t: float, newest: float | None) -> EstimateReply:
+        """Estimate ``(t, newest)`` (see :class:`EstimateRequest`): one published, or made
+        now from the samples held, which are the same."""
+        key = (t, newest)
+        with self._lock:
+            if key in self._recent:
+                return EstimateReply(True, self._recent[key])
+            if newest is None:  # no sample at all by then: no force
+                return EstimateReply(True, SocialForceMessage(self.agent, t, None, None))
+            held = self.estimator.newest_time
+            if held is None or held < newest:
+                return EstimateReply(
+                    False,
+                    error=f"the newest sample here is at {held}, the estimate needs {newest}",
+                    retry=True,
+                )
+            try:
+                ellipse = self.estimator.ellipse(t)
+            except ValueError as error:
+                return EstimateReply(False, error=f"cannot estimate at t={t}: {error}")
+        message = SocialForceMessage(self.agent, t, ellipse_message(ellipse), newest)
+        return EstimateReply(True, message)
 
     def on_clock(self, t: float) -> SocialForceMessage:
         """Publish the estimate at simulated time ``t`` (a new simulation clears it)."""
@@ -123,6 +200,9 @@ class SocialForceNode:
         self.bus.publish(self.topic, encode(out), lossy=self._lossy)
         self.published += 1
         self.last = out
+        self._recent[(t, newest)] = out
+        while len(self._recent) > RECENT:
+            self._recent.popitem(last=False)
         return out
 
     def _on_payload(self, payload: bytes) -> None:
@@ -134,6 +214,10 @@ class SocialForceNode:
                 "social force node (%s) dropped a message on %s: %s", self.agent, self.source, error
             )
             return
+        with self._lock:
+            if self._early is not None:  # still taking the history: after it
+                self._early.append(message)
+                return
         self.on_hand(message)
 
     def on_hand(self, message: HandPosition) -> SocialForceMessage | None:

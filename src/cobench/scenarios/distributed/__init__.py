@@ -15,13 +15,15 @@ Four nodes on a Zenoh bus, each a ``cobench node`` process under the launcher's 
 Because the simulator waits for the executive at every tick, and the executive decides on the
 social force node's estimate for exactly that tick, the episode is the embedded one to the
 bit: the same seed gives the same JSON, plus ``"processes"`` (one entry per node process).
-A node killed mid-run stops the world until the supervisor has it back: the manager comes
-back from SQLite (requests asked again under their ids), a new executive reconciles
-(:class:`~cobench.runtime.distributed.ExecutiveHost`), a new social force node starts from
-an empty window. The simulator holds the world, but it journals every answer it gets
-(:class:`~cobench.runtime.distributed.JournalBus`): started again (it restarts only after a
-crash, never after a failure it reported), it replays the episode from the journal to where
-the dead one was and goes on, so the episode is unchanged there too.
+A node killed mid-run stops the world until the supervisor has it back, and the episode is
+unchanged: the manager comes back from SQLite (requests asked again under their ids); the
+executive journals its ticks and the answers it acted on, and a new one makes those ticks
+again before it serves (:class:`~cobench.runtime.distributed.ExecutiveHost`); a new social
+force node takes the hand's recent samples from the simulator (``/hand/position/history``)
+and answers the estimate the executive is waiting for. The simulator holds the world, but it
+journals every answer it gets (:class:`~cobench.runtime.distributed.JournalBus`): started
+again (it restarts only after a crash, never after a failure it reported), it replays the
+episode from the journal to where the dead one was and goes on.
 """
 
 from cobench.scenarios.distributed.executive_node import start_executive

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from cobench.planning import Decision, Observation
@@ -13,8 +14,11 @@ from cobench.runtime.codec import MessageError
 from cobench.runtime.distributed import (
     ExecutiveHost,
     ForceFeed,
+    JournalBus,
     PatientTaskTree,
     RemoteArm,
+    check_same_manager,
+    manager_version,
 )
 from cobench.runtime.nodes.messages import (
     HAND_TOPIC,
@@ -36,11 +40,27 @@ from cobench.scenarios.robot import ROBOT, plans_of, robot_executive, social_for
 from cobench.scene import layout
 
 
-def start_executive(bus: Bus, config: ScenarioConfig) -> ExecutiveHost:
-    """Serve the scenario robot's executive on ``bus`` (the task tree manager must be up)."""
-    tree = PatientTaskTree(TaskTreeClient(bus), patience=STARTUP)
+def start_executive(bus: Bus, config: ScenarioConfig, journal: Path | None = None) -> ExecutiveHost:
+    """Serve the scenario robot's executive on ``bus`` (the task tree manager must be up).
+
+    With ``journal``, every tick and every answer it acts on are journaled there; started
+    again on the journal of a dead executive, it makes that one's ticks again first and
+    goes on where it was (``JournalError`` if the journal is of another episode,
+    ``RuntimeError`` if the manager is not the one the journal saw)."""
+    journaled = None
+    if journal is not None:
+        journaled = JournalBus(bus, journal, {"node": "executive", **summary(config)})
+        try:
+            if journaled.resumed:
+                check_same_manager(journaled, lambda: manager_version(bus, STARTUP))
+        except Exception:
+            journaled.close()
+            raise
+    calls: Bus = bus if journaled is None else journaled
+    ids = None if journaled is None else journaled.request_ids()
+    tree = PatientTaskTree(TaskTreeClient(calls), patience=STARTUP, request_ids=ids)
     plans = plans_of(tree.snapshot())
-    feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN)
+    feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN, journal=journaled)
 
     def build(arms: Mapping[str, RemoteArm], world: dict[str, Any]) -> Any:
         return robot_executive(
@@ -55,8 +75,9 @@ def start_executive(bus: Bus, config: ScenarioConfig) -> ExecutiveHost:
         tree,
         force=None if feed is None else feed.at,
         status={"config": summary(config)},
+        journal=journaled,
     )
-    decisions = DecisionPublisher(bus, host, social_force_params(config))
+    decisions = DecisionPublisher(calls, host, social_force_params(config))
     close = host.close
 
     def close_all() -> None:
@@ -64,8 +85,18 @@ def start_executive(bus: Bus, config: ScenarioConfig) -> ExecutiveHost:
         decisions.close()
         if feed is not None:
             feed.close()
+        if journaled is not None:
+            journaled.close()
 
     host.close = close_all  # type: ignore[method-assign]
+    if journaled is not None and journaled.resumed:
+        print(f"executive: resuming the episode from {journal}", flush=True)
+    host.start()
+    if host.resumed:
+        print(
+            f"executive: made {host.resumed} ticks again; serving from tick {host.resumed + 1}",
+            flush=True,
+        )
     return host
 
 
@@ -120,8 +151,8 @@ class DecisionPublisher:
             newest = self.windows.newest(HUMAN)
             return wanted is None or (newest is not None and newest >= wanted)
 
-        with self._arrived:
-            self._arrived.wait_for(arrived, self.timeout)
+        with self._arrived:  # a resumed tick's samples went out long ago: no wait
+            self._arrived.wait_for(arrived, 0.0 if self.host.replaying else self.timeout)
             force = force_record(observation, self.windows)
         publish_decision(self.bus, observation, decision, force)
 
@@ -134,9 +165,11 @@ def run_executive_node(options: ExecutiveNodeOptions) -> int:
 
     def check() -> None:
         holder["config"] = config_of(options.episode)
+        if options.journal is not None and not options.journal.parent.is_dir():
+            raise ValueError(f"--journal: no folder {options.journal.parent}")
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
-        host = start_executive(bus, holder["config"])
+        host = start_executive(bus, holder["config"], options.journal)
         return NodeHandle(host.close)
 
     describe = f"{options.episode.scenario} robot executive"

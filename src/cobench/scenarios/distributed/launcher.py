@@ -64,7 +64,8 @@ def run_distributed(
             params = social_force_params(config)
             estimator = ["--lead", repr(params.lead), "--min-axis", repr(params.min_axis)]
             nodes.append(node("social-force", ["--sim-time", *estimator]))
-        nodes.append(node("executive", arguments))
+        ticks = Path(folder) / "executive.journal"
+        nodes.append(node("executive", [*arguments, "--journal", str(ticks)]))
         journal = Path(folder) / "sim.journal"
         sim_args = [*arguments, "--result", str(result_path), "--journal", str(journal)]
         if record is not None:

@@ -22,10 +22,12 @@ from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.distributed import (
     JournalBus,
     JournalDivergenceError,
-    PatientTaskTree,
     RemoteExecutive,
+    check_same_manager,
+    manager_version,
     status_service,
 )
+from cobench.runtime.nodes.hand_history import HandHistory, serve_hand_history
 from cobench.runtime.nodes.messages import (
     HAND_TOPIC,
     HandPosition,
@@ -36,9 +38,6 @@ from cobench.runtime.nodes.messages import (
     social_force_topic,
 )
 from cobench.runtime.recording.topics import RECORDER_STATUS
-from cobench.runtime.tasktree.client import TaskTreeClient
-from cobench.runtime.tasktree.manager import ADJUST, GET
-from cobench.runtime.tasktree.messages import AdjustReply, GetReply
 from cobench.scenarios.config import Policy, ScenarioConfig, ScenarioResult
 from cobench.scenarios.distributed.arguments import (
     HUMAN,
@@ -113,30 +112,11 @@ class SimRun:
             self._answered(RECORDER_STATUS, "no recorder (cobench record)", deadline)
 
     def _same_manager(self, journal: JournalBus) -> None:
-        """Resuming: the manager must have the tree the journal saw (not a fresh one);
-        ``RuntimeError`` if it is behind the last version the journal was answered."""
-        adjusted = (decode(answer, AdjustReply) for answer in journal.answers(ADJUST))
-        read = (decode(answer, GetReply) for answer in journal.answers(GET))
-        versions = [reply.version for reply in adjusted if reply.ok]
-        versions += [int(reply.snapshot["version"]) for reply in read if reply.ok]
-        if not versions:
-            return
-        version = self._manager_version()
-        if version < max(versions):
-            raise RuntimeError(
-                f"the task tree manager's tree is at version {version}, but this episode's "
-                f"journal ({journal.path}) saw it at version {max(versions)}: it is not the "
-                "manager the episode ran with (a new --db?); give a new --journal for a new "
-                "episode"
-            )
+        """Resuming: the manager must have the tree the journal saw (not a fresh one)."""
+        check_same_manager(journal, lambda: manager_version(self.bus, self.startup))
 
     def _manager_version(self) -> int:
-        """The version of the manager's tree, asked patiently (it may be starting)."""
-        tree = PatientTaskTree(TaskTreeClient(self.bus), patience=self.startup)
-        try:
-            return int(tree.snapshot()["version"])
-        finally:
-            tree.close()
+        return manager_version(self.bus, self.startup)
 
     def _fresh_tree(self) -> None:
         version = self._manager_version()
@@ -237,6 +217,8 @@ class SimRun:
             request_ids=None if journal is None else journal.request_ids(),
         )
         replaying = resumed
+        history = HandHistory()  # a replay fills it again: it is the dead simulator's
+        serving = serve_hand_history(self.bus, history)
 
         def on_tick(t: float) -> None:
             nonlocal replaying
@@ -256,6 +238,7 @@ class SimRun:
                     confidence=1.0,
                     stale=False,
                 )
+                history.add(hand)
                 bus.publish(HAND_TOPIC, encode(hand))
 
             episode.on_sample = publish_sample
@@ -268,6 +251,7 @@ class SimRun:
             self.result = result
             return result
         finally:
+            serving.close()
             episode.close()
 
 

@@ -20,6 +20,7 @@ from cobench.runtime.pacing import Pacer
 
 if TYPE_CHECKING:
     from cobench.runtime.bus import Bus
+    from cobench.runtime.nodes.hand_history import HandHistory
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,11 +82,15 @@ def run_hand_tracker(options: HandTrackerOptions) -> int:
             raise FileNotFoundError(f"no human script at {options.script}")
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
+        from cobench.runtime.nodes.hand_history import HandHistory, serve_hand_history
+
         done = threading.Event()
+        history = HandHistory()  # for a social force node that starts late
+        serving = serve_hand_history(bus, history, options.output)
         if options.mcap is not None:
-            frames = _play_mcap(options.mcap, options, bus, stop)
+            frames = _play_mcap(options.mcap, options, bus, stop, history)
         else:
-            frames = _play_sim(options, bus, stop)
+            frames = _play_sim(options, bus, stop, history)
         thread = threading.Thread(
             target=_run_frames, args=(frames, stop, done), name="hand-tracker", daemon=True
         )
@@ -94,6 +99,7 @@ def run_hand_tracker(options: HandTrackerOptions) -> int:
         def close() -> None:
             stop.set()
             thread.join(timeout=10.0)
+            serving.close()
 
         return NodeHandle(close, done)
 
@@ -112,13 +118,17 @@ def _run_frames(frames: Callable[[], bool], stop: threading.Event, done: threadi
 
 
 def _play_mcap(
-    path: Path, options: HandTrackerOptions, bus: Bus, stop: threading.Event
+    path: Path,
+    options: HandTrackerOptions,
+    bus: Bus,
+    stop: threading.Event,
+    history: HandHistory,
 ) -> Callable[[], bool]:
     from cobench.perception import HandTracker
     from cobench.perception.mcap_source import McapCloudSource
     from cobench.runtime.nodes.hand_tracker import HandTrackerNode
 
-    node = HandTrackerNode(bus, HandTracker(), topic=options.output)
+    node = HandTrackerNode(bus, HandTracker(), topic=options.output, history=history)
     pace = Pacer(options.speed, stop)
     source = McapCloudSource(path, options.topic)
 
@@ -142,7 +152,9 @@ def _play_mcap(
     return frame
 
 
-def _play_sim(options: HandTrackerOptions, bus: Bus, stop: threading.Event) -> Callable[[], bool]:
+def _play_sim(
+    options: HandTrackerOptions, bus: Bus, stop: threading.Event, history: HandHistory
+) -> Callable[[], bool]:
     import numpy as np
 
     from cobench.perception import HandTracker, TrackerParams
@@ -159,7 +171,7 @@ def _play_sim(options: HandTrackerOptions, bus: Bus, stop: threading.Event) -> C
     camera = bench.camera()
     rng = np.random.default_rng(options.seed)
     tracker = HandTracker(TrackerParams(viewpoint=layout.KINECT_POSITION))
-    node = HandTrackerNode(bus, tracker, topic=options.output)
+    node = HandTrackerNode(bus, tracker, topic=options.output, history=history)
     pace = Pacer(options.speed, stop)
     period = 1.0 / options.rate
     human = SimulatedHuman(bench, script, rng)

@@ -53,6 +53,12 @@ def run_social_force(options: SocialForceOptions) -> int:
             source=options.source,
             sim_time=options.sim_time,
         )
+        if node.restored:
+            print(
+                f"social-force: took {node.restored} samples from the hand's history, to "
+                f"t={node.estimator.newest_time:.3f} s",
+                flush=True,
+            )
         return NodeHandle(node.close)
 
     describe = f"{options.source} -> /social_force/{options.agent}"
