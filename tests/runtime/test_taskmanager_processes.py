@@ -100,11 +100,12 @@ class Processes:
         task: str = "construction",
         token: str | None = None,
         deadline: float = 20.0,
+        extra: tuple[str, ...] = (),
     ) -> Manager:
         """Start a manager on a fresh loopback port and wait for its ready line."""
         for _attempt in range(3):
             endpoint = f"tcp/127.0.0.1:{free_port()}"
-            argv = ["taskmanager", "--task", task, "--db", str(db), "--listen", endpoint]
+            argv = ["taskmanager", "--task", task, "--db", str(db), "--listen", endpoint, *extra]
             if token is not None:
                 argv += ["--token", token]
             process, out, err = self.spawn(cobench(*argv))
@@ -529,6 +530,39 @@ def test_cli_end_to_end(procs: Processes, tmp_path: Path) -> None:
     manager.kill(signal.SIGTERM)
     assert manager.process.returncode == 0  # a clean stop on SIGTERM
     assert os.path.exists(manager.db)
+
+
+def test_a_signing_manager_is_taken_only_with_its_own_public_key(
+    procs: Processes, tmp_path: Path
+) -> None:
+    key_file = tmp_path / "manager.key"
+    made = run_cli("manager-key", str(key_file))
+    assert made.returncode == 0, made.stderr
+    public = made.stdout.strip()
+    assert len(public) == 64
+    again = run_cli("manager-key", str(key_file))  # kept, not replaced
+    assert (again.returncode, again.stdout.strip()) == (0, public)
+    assert "exists" in again.stderr
+    manager = procs.manager(tmp_path / "signed.db", extra=("--sign-key", str(key_file)))
+    assert f"signing as {public}" in manager.stdout.read_text()
+    ep = ("--connect", manager.endpoint)
+    claim = run_cli(
+        "tasks", "claim", "join_bases", "--agent", "robot", "--manager-key", public, *ep
+    )
+    assert claim.returncode == 0, claim.stderr
+    other = run_cli("manager-key", str(tmp_path / "other.key")).stdout.strip()
+    refused = run_cli("tasks", "show", "--manager-key", other, "--timeout", "2", *ep)
+    assert refused.returncode == 2
+    assert "no answer was acceptable" in refused.stderr
+    assert "not the manager's" in refused.stderr
+    bad = run_cli("tasks", "show", "--manager-key", "xyz", *ep)
+    assert bad.returncode == 2
+    assert "a manager key must be 64 lowercase hex digits" in bad.stderr
+    shown = run_cli("tasks", "show", "--json", "--manager-key", public, *ep)
+    assert json.loads(shown.stdout)["version"] == 1  # the refused calls changed nothing
+    missing = run_cli("taskmanager", "--db", str(tmp_path / "x.db"), "--sign-key", "nope.key")
+    assert missing.returncode == 2
+    assert "cannot read the server key nope.key" in missing.stderr
 
 
 # -- bugs found in review (fixed in src; these keep them fixed) ------------------------------

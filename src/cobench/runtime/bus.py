@@ -39,6 +39,15 @@ class ServiceError(RuntimeError):
     """The server failed while handling the call (its handler raised)."""
 
 
+class UnacceptedReplyError(ServiceUnavailableError):
+    """Servers answered, but not one answer was acceptable (``call(accept=...)``): none came
+    from the server the caller trusts. Nothing the caller does changes on such an answer."""
+
+
+Accept = Callable[[bytes], str | None]
+"""Judges one answer: None to take it, else why it is refused."""
+
+
 class BusClosedError(RuntimeError):
     """The bus was used after ``close()``."""
 
@@ -68,8 +77,19 @@ class Bus(Protocol):
         """Answer calls to ``service`` with ``handler``."""
         ...
 
-    def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
-        """Send ``request`` and return the answer; ``ServiceUnavailableError`` after ``timeout``."""
+    def call(
+        self,
+        service: str,
+        request: bytes,
+        timeout: float = DEFAULT_TIMEOUT,
+        *,
+        accept: Accept | None = None,
+    ) -> bytes:
+        """Send ``request`` and return the answer; ``ServiceUnavailableError`` after ``timeout``.
+
+        With ``accept``, every server that answers is heard, and the first answer ``accept``
+        takes is returned; when all were refused, ``UnacceptedReplyError`` says why.
+        """
         ...
 
     def close(self) -> None:
@@ -159,7 +179,14 @@ class InProcessBus:
 
         return _Registration(remove)
 
-    def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
+    def call(
+        self,
+        service: str,
+        request: bytes,
+        timeout: float = DEFAULT_TIMEOUT,
+        *,
+        accept: Accept | None = None,
+    ) -> bytes:
         check_name(service)
         with self._lock:
             self._check_open()
@@ -176,6 +203,9 @@ class InProcessBus:
         payload = answer.wait(timeout)
         if payload is None:
             raise ServiceUnavailableError(f"service {service} did not answer within {timeout} s")
+        refused = None if accept is None else accept(payload)
+        if refused is not None:
+            raise UnacceptedReplyError(f"the answer of {service} was refused: {refused}")
         return payload
 
     def close(self) -> None:

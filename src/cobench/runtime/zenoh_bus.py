@@ -24,11 +24,13 @@ from typing import Any
 
 from cobench.runtime.bus import (
     DEFAULT_TIMEOUT,
+    Accept,
     BusClosedError,
     ServiceError,
     ServiceHandler,
     ServiceUnavailableError,
     Subscription,
+    UnacceptedReplyError,
 )
 from cobench.runtime.endpoints import parse_endpoint, require_token_beyond_loopback
 from cobench.runtime.names import zenoh_key
@@ -208,19 +210,43 @@ class ZenohBus:
             self._check_open()
             return _ZenohRegistration(self._session.declare_queryable(key, answer, complete=True))
 
-    def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
+    def call(
+        self,
+        service: str,
+        request: bytes,
+        timeout: float = DEFAULT_TIMEOUT,
+        *,
+        accept: Accept | None = None,
+    ) -> bytes:
         key = zenoh_key(service)
         deadline = time.monotonic() + timeout
+        refused: list[str] = []
+        # With ``accept``, every server is asked and each answer heard (Zenoh's default
+        # asks the best-matching one and keeps one answer per key).
+        every = (
+            {}
+            if accept is None
+            else {
+                "target": self._zenoh.QueryTarget.ALL,
+                "consolidation": self._zenoh.ConsolidationMode.NONE,
+            }
+        )
         while True:
             with self._lock:
                 self._check_open()
             left = max(deadline - time.monotonic(), 0.001)
-            replies = self._session.get(key, payload=request, timeout=left)
+            replies = self._session.get(key, payload=request, timeout=left, **every)
             answered = False
             for reply in replies:
                 answered = True
                 if reply.ok is not None:
-                    return bytes(reply.ok.payload.to_bytes())
+                    payload = bytes(reply.ok.payload.to_bytes())
+                    why = None if accept is None else accept(payload)
+                    if why is None:
+                        return payload
+                    refused.append(why)
+                    log.warning("refused an answer of %s: %s", service, why)
+                    continue
                 error = bytes(reply.err.payload.to_bytes())
                 if not error.startswith(_SERVER_ERROR):  # Zenoh's own (a timeout)
                     break
@@ -231,6 +257,11 @@ class ZenohBus:
             if answered or time.monotonic() + _RETRY_PAUSE >= deadline:
                 break
             time.sleep(_RETRY_PAUSE)
+        if refused:
+            raise UnacceptedReplyError(
+                f"service {service} was answered {len(refused)} time(s) within {timeout} s, "
+                f"but no answer was acceptable: {refused[0]}"
+            )
         raise ServiceUnavailableError(
             f"no answer from service {service} within {timeout} s (is its node running and "
             "connected to this one?)"

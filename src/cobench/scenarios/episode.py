@@ -33,6 +33,7 @@ from cobench.runtime.executive import (
     SkillReinforcer,
     keyframe_positions,
 )
+from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.tasktree.client import TaskTreeClient
 from cobench.runtime.tasktree.manager import TaskTreeManager
 from cobench.runtime.tasktree.patient import PatientTaskTree
@@ -119,6 +120,7 @@ class Episode:
             run's proxy of ``cobench node executive``); ``None``: the executive runs here.
         request_ids: the ids of the agents' task tree requests when the manager is another
             process (random by default; a resumable simulator's come from its journal).
+        manager: the public key of that manager: only its signed answers are taken.
 
     With ``database=None`` the episode starts no task tree manager: one must serve on
     ``bus`` already (``cobench node taskmanager``), with a fresh tree.
@@ -133,6 +135,7 @@ class Episode:
         human: str | Human = "scripted",
         robot: RobotFactory | None = None,
         request_ids: Callable[[], str] | None = None,
+        manager: ServerVerifier | None = None,
     ) -> None:
         if not isinstance(human, Human) and human not in ("scripted", "remote"):
             raise ValueError(
@@ -142,7 +145,7 @@ class Episode:
         if database is None and bus is None:
             raise ValueError("an episode without its own manager (database=None) needs a bus")
         try:
-            self._build(config, database, bus, human, robot, request_ids)
+            self._build(config, database, bus, human, robot, request_ids, manager)
         except BaseException:
             self.close()  # nothing half-built outlives a failed start
             raise
@@ -155,6 +158,7 @@ class Episode:
         human: str | Human,
         robot: RobotFactory | None,
         request_ids: Callable[[], str] | None,
+        manager: ServerVerifier | None,
     ) -> None:
         self.config = config
         self.spec = scenario(config.scenario)
@@ -174,8 +178,12 @@ class Episode:
                 database.with_name(database.name + suffix).unlink(missing_ok=True)
             self.store = TaskStore(database, synchronous="NORMAL")
             self.manager = TaskTreeManager(self.definition, self.store, self.bus).start()
-        self.robot_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(self.bus)
-        self.human_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(self.bus)
+        self.robot_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(
+            self.bus, manager=manager
+        )
+        self.human_tree: TaskTreeClient | PatientTaskTree = TaskTreeClient(
+            self.bus, manager=manager
+        )
         if self.manager is None:  # a manager in another process may restart: ask again
             self.robot_tree = PatientTaskTree(self.robot_tree, request_ids=request_ids)
             self.human_tree = PatientTaskTree(self.human_tree, request_ids=request_ids)

@@ -61,7 +61,11 @@ def configure(
     )
     manager.add_argument("--task", default="construction", help="shipped task name or a path")
     manager.add_argument("--db", type=Path, help="SQLite file (default: per-user data dir)")
-    bus_arguments(manager, f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})")
+    bus_arguments(
+        manager,
+        f"endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})",
+        manager_key=False,
+    )
     add_authenticate_argument(manager)
     manager.set_defaults(handler=run_manager)
 
@@ -255,9 +259,11 @@ def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--order", help="fig6: skill node ids to teach, comma-separated")
 
 
-def bus_arguments(parser: argparse.ArgumentParser, listen_help: str | None = None) -> None:
-    """``--bus``, ``--listen``, ``--connect`` and ``--token``: how every kind joins the bus
-    (read back by :func:`bus_options`)."""
+def bus_arguments(
+    parser: argparse.ArgumentParser, listen_help: str | None = None, *, manager_key: bool = True
+) -> None:
+    """``--bus``, ``--listen``, ``--connect`` and ``--token``: how every kind joins the bus,
+    and, but for the manager itself, ``--manager-key`` (read back by :func:`bus_options`)."""
     parser.add_argument("--bus", choices=["zenoh"], default="zenoh", help="transport (zenoh)")
     parser.add_argument(
         "--listen",
@@ -277,11 +283,18 @@ def bus_arguments(parser: argparse.ArgumentParser, listen_help: str | None = Non
         "shared secret; required to listen beyond loopback (default: $COBENCH_TOKEN, "
         "which keeps it out of the process list)",
     )
+    if manager_key:
+        options.add_manager_key(parser)
 
 
 def bus_options(args: argparse.Namespace) -> BusOptions:
     """Where a node joins the bus, from its :func:`bus_arguments`."""
-    return BusOptions(listen=tuple(args.listen), connect=tuple(args.connect), token=args.token)
+    return BusOptions(
+        listen=tuple(args.listen),
+        connect=tuple(args.connect),
+        token=args.token,
+        manager_key=getattr(args, "manager_key", None),
+    )
 
 
 def run_social_force(args: argparse.Namespace) -> int:

@@ -22,6 +22,19 @@ def add_token(parser: argparse.ArgumentParser, help: str) -> None:
     parser.add_argument("--token", default=os.environ.get(TOKEN_VARIABLE), help=help)
 
 
+def add_manager_key(parser: argparse.ArgumentParser) -> None:
+    """``--manager-key HEX``: the task tree manager's public key, by default
+    ``$COBENCH_MANAGER_KEY``."""
+    parser.add_argument(
+        "--manager-key",
+        default=os.environ.get("COBENCH_MANAGER_KEY") or None,
+        metavar="HEX",
+        help="the task tree manager's public key (cobench manager-key FILE prints it): take "
+        "only answers and task trees it signed, refusing any other server (default: "
+        "$COBENCH_MANAGER_KEY)",
+    )
+
+
 def add_connect(
     parser: argparse.ArgumentParser,
     help: str,

@@ -28,6 +28,14 @@ def add_authenticate_argument(parser: argparse.ArgumentParser) -> None:
         "operator hold it, and it must differ from --token (default: $COBENCH_AUTH_SECRET, "
         "which keeps it out of the process list); only with --authenticate",
     )
+    parser.add_argument(
+        "--sign-key",
+        type=Path,
+        metavar="FILE",
+        help="sign every reply and message with the private key in FILE (cobench manager-key "
+        "FILE makes one and prints its public key); nodes given that public key "
+        "(--manager-key) refuse any other server that answers or publishes as the manager",
+    )
 
 
 def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -71,6 +79,7 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
         help="sign the request with this agent key, for a manager run with --authenticate "
         "(cobench agent-key AGENT prints it; default: $COBENCH_AGENT_KEY)",
     )
+    options.add_manager_key(tasks)
     tasks.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for answers")
     tasks.add_argument("--json", action="store_true", help="print JSON")
     tasks.set_defaults(handler=run_tasks)
@@ -92,6 +101,18 @@ def add_commands(commands: argparse._SubParsersAction[argparse.ArgumentParser]) 
     )
     key.set_defaults(handler=run_agent_key)
 
+    server_key = commands.add_parser(
+        "manager-key",
+        help="make the task tree manager's signing key and print its public key",
+        description="Writes a new Ed25519 private key to FILE (readable by its owner only; "
+        "an existing FILE is kept) and prints its public key. Give the manager FILE "
+        "(--sign-key FILE) and every other node the public key (--manager-key HEX, "
+        "$COBENCH_MANAGER_KEY): they then refuse answers and task trees the manager did "
+        "not sign, from a rogue node holding the bus token.",
+    )
+    server_key.add_argument("file", type=Path, help="where the private key is (or goes)")
+    server_key.set_defaults(handler=run_manager_key)
+
 
 def run_manager(args: argparse.Namespace) -> int:
     """Run the manager until SIGINT or SIGTERM (``cobench taskmanager``, ``cobench node
@@ -105,8 +126,28 @@ def run_manager(args: argparse.Namespace) -> int:
         bus=bus,
         authenticate=args.authenticate,
         auth_secret=args.auth_secret,
+        sign_key=args.sign_key,
     )
     return run_taskmanager(options)
+
+
+def run_manager_key(args: argparse.Namespace) -> int:
+    """``cobench manager-key FILE``: make the key if there is none, print its public key."""
+    from cobench.runtime.identity import ServerKey
+
+    path: Path = args.file
+    try:
+        if path.exists():
+            key = ServerKey.from_file(path)
+            print(f"cobench manager-key: {path} exists; its public key:", file=sys.stderr)
+        else:
+            key = ServerKey.generate()
+            key.save(path)
+    except (ValueError, OSError) as error:
+        print(f"cobench manager-key: {error}", file=sys.stderr)
+        return 2
+    print(key.public)
+    return 0
 
 
 def run_tasks(args: argparse.Namespace) -> int:
@@ -120,12 +161,15 @@ def run_tasks(args: argparse.Namespace) -> int:
     if args.op != "show" and (not args.node or not args.agent):
         print(f"cobench tasks {args.op}: give a NODE and --agent AGENT", file=sys.stderr)
         return 2
+    from cobench.runtime.identity import ServerVerifier
+
     keys = None
     if args.op != "show" and args.agent_key:
         keys = {args.agent: args.agent_key}
     try:
+        manager = None if args.manager_key is None else ServerVerifier(args.manager_key)
         client = TaskTreeClient.connect(
-            args.connect, token=args.token, timeout=args.timeout, keys=keys
+            args.connect, token=args.token, timeout=args.timeout, keys=keys, manager=manager
         )
     except (ConnectionError, EndpointError, ValueError) as error:  # ValueError: a bad key
         print(f"cobench tasks: {error}", file=sys.stderr)

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus, ServiceHandler, Subscription
+from cobench.runtime.bus import DEFAULT_TIMEOUT, Accept, Bus, ServiceHandler, Subscription
 
 log = logging.getLogger(__name__)
 
@@ -276,10 +276,20 @@ class JournalBus:
         """The inner bus's service."""
         return self.bus.serve(service, handler)
 
-    def call(self, service: str, request: bytes, timeout: float = DEFAULT_TIMEOUT) -> bytes:
+    def call(
+        self,
+        service: str,
+        request: bytes,
+        timeout: float = DEFAULT_TIMEOUT,
+        *,
+        accept: Accept | None = None,
+    ) -> bytes:
         """The journal's answer while replaying (``JournalDivergenceError`` if this is not the
-        call it answered), else the inner bus's answer, journaled before it is returned."""
-        return self.recall(service, request, lambda: self.bus.call(service, request, timeout))
+        call it answered), else the inner bus's answer (one ``accept`` took), journaled before
+        it is returned."""
+        return self.recall(
+            service, request, lambda: self.bus.call(service, request, timeout, accept=accept)
+        )
 
     def recall(self, service: str, request: bytes, fetch: Callable[[], bytes]) -> bytes:
         """Like :meth:`call`, for an answer that ``fetch`` gets some other way (an estimate

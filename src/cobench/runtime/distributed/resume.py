@@ -8,6 +8,7 @@ from collections.abc import Callable
 from cobench.runtime.bus import Bus
 from cobench.runtime.codec import decode
 from cobench.runtime.distributed.journal import JournalBus
+from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.tasktree.client import TaskTreeClient
 from cobench.runtime.tasktree.manager import ADJUST, GET
 from cobench.runtime.tasktree.messages import AdjustReply, GetReply
@@ -23,9 +24,10 @@ def journal_version(journal: JournalBus) -> int | None:
     return max(versions) if versions else None
 
 
-def manager_version(bus: Bus, patience: float) -> int:
-    """The version of the manager's tree on ``bus``, asked patiently (it may be starting)."""
-    tree = PatientTaskTree(TaskTreeClient(bus), patience=patience)
+def manager_version(bus: Bus, patience: float, manager: ServerVerifier | None = None) -> int:
+    """The version of the manager's tree on ``bus``, asked patiently (it may be starting);
+    with ``manager``, only its signed answer counts."""
+    tree = PatientTaskTree(TaskTreeClient(bus, manager=manager), patience=patience)
     try:
         return int(tree.snapshot()["version"])
     finally:

@@ -57,6 +57,7 @@ from cobench.runtime.bus import (
     Subscription,
 )
 from cobench.runtime.codec import MessageError, decode, encode
+from cobench.runtime.identity import ServerVerifier, subscribe_verified
 from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, decode_hand_position
 from cobench.runtime.recording.observation import HandWindows, publish_decision
@@ -182,6 +183,8 @@ class PlannerNode:
         source: the hand topic.
         clock: wall time for staleness (``time.monotonic``).
         get_retry: seconds between ``/task_tree/get`` tries until a snapshot arrives.
+        manager: the manager's public key: only the task tree it signed is taken (see
+            ``cobench.runtime.identity``); None: any.
     """
 
     def __init__(
@@ -201,6 +204,7 @@ class PlannerNode:
         source: str = HAND_TOPIC,
         clock: Callable[[], float] = time.monotonic,
         get_retry: float = 0.5,
+        manager: ServerVerifier | None = None,
     ) -> None:
         if not (math.isfinite(stale_after) and stale_after > 0):
             raise ValueError(
@@ -224,6 +228,7 @@ class PlannerNode:
         self.library_dir = library_dir
         self._clock = clock
         self._get_retry = get_retry
+        self.manager = manager
         self._cond = threading.Condition()
         self._snapshot: dict[str, Any] | None = None
         self._blocks: dict[str, FloatArray] = {}
@@ -255,7 +260,7 @@ class PlannerNode:
             raise RuntimeError("the planner node is already running")
         self._warm_up()
         self._subscriptions = [
-            self.bus.subscribe(STATE, self._on_state),
+            subscribe_verified(self.bus, STATE, self._on_state, self.manager),
             self.bus.subscribe(WORKBENCH_TOPIC, self._on_workbench),
             self.bus.subscribe(self.source, self._on_hand),
         ]
@@ -313,7 +318,9 @@ class PlannerNode:
                 if self._closed or self._snapshot is not None:
                     return
             try:
-                payload = self.bus.call(GET, b"{}", timeout=max(self._get_retry, 0.2))
+                accept = None if self.manager is None else self.manager.accepts_reply(GET, b"{}")
+                wait = max(self._get_retry, 0.2)
+                payload = self.bus.call(GET, b"{}", timeout=wait, accept=accept)
             except BusClosedError:
                 return
             except (ServiceUnavailableError, ServiceError) as error:  # the manager may be late

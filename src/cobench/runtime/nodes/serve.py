@@ -20,6 +20,7 @@ from cobench.runtime.signals import stop_on_signals
 
 if TYPE_CHECKING:
     from cobench.runtime.bus import Bus
+    from cobench.runtime.identity import ServerVerifier
     from cobench.runtime.zenoh_bus import ZenohOptions
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -39,11 +40,22 @@ class BusOptions:
         connect: peers to join the bus through.
         token: the shared secret, required to listen beyond loopback; peers without it cannot
             connect.
+        manager_key: the task tree manager's public key (``cobench manager-key``): a node that
+            talks to the manager takes only what it signed. None: it takes any answer.
     """
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     token: str | None = None
+    manager_key: str | None = None
+
+    def manager(self) -> ServerVerifier | None:
+        """The verifier of :attr:`manager_key` (``ValueError`` if it is not a key)."""
+        if self.manager_key is None:
+            return None
+        from cobench.runtime.identity import ServerVerifier
+
+        return ServerVerifier(self.manager_key)
 
     def zenoh(self) -> ZenohOptions:
         """The Zenoh session's options after a node's defaults (``EndpointError`` if an
@@ -106,6 +118,7 @@ def _serve_until(
     name = f"cobench node {kind}"
     try:
         options = bus_options.zenoh()
+        bus_options.manager()  # a bad --manager-key is refused before anything opens
         if check is not None:
             check()
     except (EndpointError, ValueError, FileNotFoundError) as error:

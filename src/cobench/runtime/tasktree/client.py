@@ -21,6 +21,7 @@ import msgspec
 from cobench.runtime.auth import check_key, sign
 from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus
 from cobench.runtime.codec import decode, encode
+from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.tasktree.manager import ADJUST, GET
 from cobench.runtime.tasktree.messages import AdjustReply, AdjustRequest, GetReply
 from cobench.runtime.tasktree.ops import TaskTreeOps
@@ -87,6 +88,9 @@ class TaskTreeClient(TaskTreeOps):
             signed, and requests for any other agent refused before they are sent. None:
             requests are sent unsigned, for a manager that does not authenticate agents.
         clock: wall-clock seconds, stamped on signed requests (``time.time``).
+        manager: the manager's public key (``cobench.runtime.identity``): only answers it
+            signed, for the very request, are taken; one from any other server is refused
+            (logged) and the call waits for the manager's. None: any answer is taken.
     """
 
     def __init__(
@@ -97,8 +101,10 @@ class TaskTreeClient(TaskTreeOps):
         owns_bus: bool = False,
         keys: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.time,
+        manager: ServerVerifier | None = None,
     ):
         self.bus = bus
+        self.manager = manager
         self.timeout = timeout
         self.clock = clock
         self._owns_bus = owns_bus
@@ -112,13 +118,14 @@ class TaskTreeClient(TaskTreeOps):
         token: str | None = None,
         timeout: float = DEFAULT_TIMEOUT,
         keys: Mapping[str, str] | None = None,
+        manager: ServerVerifier | None = None,
     ) -> TaskTreeClient:
         """A client over Zenoh, connected to the manager's ``endpoint`` (``tcp/127.0.0.1:7447``)."""
         from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
 
         checked = _checked_keys(keys)  # a bad key fails before connecting
         bus = ZenohBus(ZenohOptions(connect=(endpoint,), token=token, connect_timeout=timeout))
-        return cls(bus, timeout=timeout, owns_bus=True, keys=checked)
+        return cls(bus, timeout=timeout, owns_bus=True, keys=checked, manager=manager)
 
     @property
     def agents(self) -> frozenset[str] | None:
@@ -155,13 +162,20 @@ class TaskTreeClient(TaskTreeOps):
         raise error(reply.reason or reply.error, op=op, node=node, agent=agent)
 
     def _adjust(self, payload: bytes) -> AdjustReply:
-        return decode(self.bus.call(ADJUST, payload, self.timeout), AdjustReply)
+        return decode(self._call(ADJUST, payload), AdjustReply)
+
+    def _call(self, service: str, payload: bytes) -> bytes:
+        """The manager's answer (``UnacceptedReplyError`` if only other servers answered)."""
+        if self.manager is None:
+            return self.bus.call(service, payload, self.timeout)
+        accept = self.manager.accepts_reply(service, payload)
+        return self.bus.call(service, payload, self.timeout, accept=accept)
 
     # -- queries --------------------------------------------------------------------------
 
     def snapshot(self) -> dict[str, Any]:
         """The manager's last persisted snapshot."""
-        reply = decode(self.bus.call(GET, b"{}", self.timeout), GetReply)
+        reply = decode(self._call(GET, b"{}"), GetReply)
         if not reply.ok:
             raise RuntimeError(f"task tree manager refused the snapshot request: {reply.error}")
         return reply.snapshot

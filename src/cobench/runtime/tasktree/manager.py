@@ -10,6 +10,10 @@ persisted snapshot.
 With an ``AgentAuthenticator``, every adjust request must be signed with its agent's key
 (``cobench.runtime.auth``); one that is not is answered ``code="unauthenticated"`` before it
 reaches the tree, and is neither applied nor persisted.
+
+With a ``ServerKey`` (``cobench.runtime.identity``), the manager signs every reply (bound to
+its request) and every message it publishes, so clients holding its public key refuse a rogue
+that answers or publishes in its place.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from typing import Any
 from cobench.runtime.auth import AgentAuthenticator, AuthenticationError
 from cobench.runtime.bus import Bus, Reply, Subscription
 from cobench.runtime.codec import MessageError, decode, encode
+from cobench.runtime.identity import ServerKey
 from cobench.runtime.tasktree.messages import (
     MAX_REQUEST_BYTES,
     AdjustReply,
@@ -44,6 +49,7 @@ EVENTS = "/task_tree/events"
 @dataclass(frozen=True, slots=True)
 class _Pending:
     request: AdjustRequest
+    payload: bytes
     reply: Reply
 
 
@@ -59,6 +65,7 @@ class TaskTreeManager:
         bus: where to serve and publish.
         max_batch: most requests applied and committed together.
         authenticator: when given, only requests signed with their agent's key are served.
+        signer: when given, every reply and message is signed with this key.
     """
 
     def __init__(
@@ -69,8 +76,10 @@ class TaskTreeManager:
         *,
         max_batch: int = 256,
         authenticator: AgentAuthenticator | None = None,
+        signer: ServerKey | None = None,
     ) -> None:
         self.definition = definition
+        self.signer = signer
         self.store = store
         self.bus = bus
         self.max_batch = max_batch
@@ -105,7 +114,7 @@ class TaskTreeManager:
             self.bus.serve(ADJUST, self._on_adjust),
             self.bus.serve(GET, self._on_get),
         ]
-        self.bus.publish(STATE, encode(self.snapshot()))
+        self._publish(STATE, encode(self.snapshot()))
         log.info("serving task %r at version %d", self.definition.name, self.version)
         return self
 
@@ -131,17 +140,30 @@ class TaskTreeManager:
         try:
             request = decode(payload, AdjustRequest, max_bytes=MAX_REQUEST_BYTES)
         except MessageError as error:
-            reply(encode(self._invalid(str(error))))
+            reply(self._signed(ADJUST, payload, encode(self._invalid(str(error)))))
             return
-        self._queue.put(_Pending(request, reply))
+        self._queue.put(_Pending(request, payload, reply))
 
     def _on_get(self, payload: bytes, reply: Reply) -> None:
         try:
             decode(payload or b"{}", GetRequest, max_bytes=MAX_REQUEST_BYTES)
         except MessageError as error:
-            reply(encode(GetReply(ok=False, version=self.version, snapshot={}, error=str(error))))
+            refusal = GetReply(ok=False, version=self.version, snapshot={}, error=str(error))
+            reply(self._signed(GET, payload, encode(refusal)))
             return
-        reply(self._encoded_snapshot())
+        reply(self._signed(GET, payload, self._encoded_snapshot()))
+
+    def _signed(self, service: str, request: bytes, answer: bytes) -> bytes:
+        """``answer`` to ``request``, signed if the manager signs."""
+        if self.signer is None:
+            return answer
+        return self.signer.sign_reply(service, request, answer)
+
+    def _publish(self, topic: str, message: bytes) -> None:
+        """Publish ``message``, signed if the manager signs."""
+        if self.signer is not None:
+            message = self.signer.sign_message(topic, message)
+        self.bus.publish(topic, message)
 
     def _encoded_snapshot(self) -> bytes:
         """The get reply for the last persisted snapshot, encoded once per snapshot: every
@@ -246,13 +268,13 @@ class TaskTreeManager:
                 self._snapshot = snapshot
         for item, answer in zip(batch, answers, strict=True):
             try:
-                item.reply(encode(answer))
+                item.reply(self._signed(ADJUST, item.payload, encode(answer)))
             except Exception:
                 log.exception("could not answer a request (the caller may be gone)")
         for change, _ in accepted:
-            self.bus.publish(EVENTS, encode(change.to_dict()))
+            self._publish(EVENTS, encode(change.to_dict()))
         if accepted:
-            self.bus.publish(STATE, encode(snapshot))
+            self._publish(STATE, encode(snapshot))
 
     def _unauthenticated(self, request: AdjustRequest, reason: str) -> AdjustReply:
         return AdjustReply(

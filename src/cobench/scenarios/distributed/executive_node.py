@@ -20,6 +20,7 @@ from cobench.runtime.distributed import (
     check_same_manager,
     manager_version,
 )
+from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.nodes.messages import (
     HAND_TOPIC,
     decode_hand_position,
@@ -40,25 +41,32 @@ from cobench.scenarios.robot import ROBOT, plans_of, robot_executive, social_for
 from cobench.scene import layout
 
 
-def start_executive(bus: Bus, config: ScenarioConfig, journal: Path | None = None) -> ExecutiveHost:
+def start_executive(
+    bus: Bus,
+    config: ScenarioConfig,
+    journal: Path | None = None,
+    manager: ServerVerifier | None = None,
+) -> ExecutiveHost:
     """Serve the scenario robot's executive on ``bus`` (the task tree manager must be up).
 
     With ``journal``, every tick and every answer it acts on are journaled there; started
     again on the journal of a dead executive, it makes that one's ticks again first and
     goes on where it was (``JournalError`` if the journal is of another episode,
-    ``RuntimeError`` if the manager is not the one the journal saw)."""
+    ``RuntimeError`` if the manager is not the one the journal saw). With ``manager`` (its
+    public key), only the manager's signed answers are taken."""
     journaled = None
     if journal is not None:
         journaled = JournalBus(bus, journal, {"node": "executive", **summary(config)})
         try:
             if journaled.resumed:
-                check_same_manager(journaled, lambda: manager_version(bus, STARTUP))
+                check_same_manager(journaled, lambda: manager_version(bus, STARTUP, manager))
         except Exception:
             journaled.close()
             raise
     calls: Bus = bus if journaled is None else journaled
     ids = None if journaled is None else journaled.request_ids()
-    tree = PatientTaskTree(TaskTreeClient(calls), patience=STARTUP, request_ids=ids)
+    client = TaskTreeClient(calls, manager=manager)
+    tree = PatientTaskTree(client, patience=STARTUP, request_ids=ids)
     plans = plans_of(tree.snapshot())
     feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN, journal=journaled)
 
@@ -169,7 +177,7 @@ def run_executive_node(options: ExecutiveNodeOptions) -> int:
             raise ValueError(f"--journal: no folder {options.journal.parent}")
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
-        host = start_executive(bus, holder["config"], options.journal)
+        host = start_executive(bus, holder["config"], options.journal, options.bus.manager())
         return NodeHandle(host.close)
 
     describe = f"{options.episode.scenario} robot executive"

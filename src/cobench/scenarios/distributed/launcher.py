@@ -36,6 +36,7 @@ def run_distributed(
     bus from before the first tick (``RecordingError`` at once if it cannot be written).
     ``RuntimeError`` if the episode did not run to its end (the simulator failed)."""
     from cobench.runtime.launch.spec import LaunchSpec, NodeSpec, Restart, kind_command
+    from cobench.runtime.identity import ServerKey
     from cobench.runtime.launch.supervisor import Supervisor
     from cobench.runtime.signals import stop_on_signals
 
@@ -50,6 +51,11 @@ def run_distributed(
         database = Path(folder) / f"{TASK}.taskdb"
         result_path = Path(folder) / "result.json"
 
+        signing = Path(folder) / "manager.key"  # the manager signs; the others check
+        key = ServerKey.generate()
+        key.save(signing)
+        trust = ["--manager-key", key.public]
+
         def node(
             name: str,
             args: list[str],
@@ -59,15 +65,16 @@ def run_distributed(
             argv = kind_command(name, args, endpoint)
             return NodeSpec(name, argv, restart, kind=name, max_restarts=max_restarts)
 
-        nodes = [node("taskmanager", ["--db", str(database), "--task", TASK])]
+        manager = ["--db", str(database), "--task", TASK, "--sign-key", str(signing)]
+        nodes = [node("taskmanager", manager)]
         if config.policy is not Policy.RANDOM:
             params = social_force_params(config)
             estimator = ["--lead", repr(params.lead), "--min-axis", repr(params.min_axis)]
             nodes.append(node("social-force", ["--sim-time", *estimator]))
         ticks = Path(folder) / "executive.journal"
-        nodes.append(node("executive", [*arguments, "--journal", str(ticks)]))
+        nodes.append(node("executive", [*arguments, "--journal", str(ticks), *trust]))
         journal = Path(folder) / "sim.journal"
-        sim_args = [*arguments, "--result", str(result_path), "--journal", str(journal)]
+        sim_args = [*arguments, "--result", str(result_path), "--journal", str(journal), *trust]
         if record is not None:
             nodes.append(_recorder(record, endpoint))
             sim_args.append("--wait-for-recorder")

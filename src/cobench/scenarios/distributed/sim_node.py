@@ -27,6 +27,7 @@ from cobench.runtime.distributed import (
     manager_version,
     status_service,
 )
+from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.nodes.hand_history import HandHistory, serve_hand_history
 from cobench.runtime.nodes.messages import (
     HAND_TOPIC,
@@ -67,6 +68,7 @@ class SimRun:
             died and goes on. None: no journal, a dead simulator's episode is lost.
         recorder: wait for ``cobench record`` (its ``/recorder/status``) before the first
             tick, so the recording has the episode from its start.
+        manager: the task tree manager's public key: only its signed answers are taken.
     """
 
     def __init__(
@@ -77,8 +79,10 @@ class SimRun:
         startup: float = STARTUP,
         journal: Path | None = None,
         recorder: bool = False,
+        manager: ServerVerifier | None = None,
     ) -> None:
         self.bus = bus
+        self.manager = manager
         self.config = config
         self.startup = startup
         self.journal = journal
@@ -113,10 +117,10 @@ class SimRun:
 
     def _same_manager(self, journal: JournalBus) -> None:
         """Resuming: the manager must have the tree the journal saw (not a fresh one)."""
-        check_same_manager(journal, lambda: manager_version(self.bus, self.startup))
+        check_same_manager(journal, lambda: self._manager_version())
 
     def _manager_version(self) -> int:
-        return manager_version(self.bus, self.startup)
+        return manager_version(self.bus, self.startup, self.manager)
 
     def _fresh_tree(self) -> None:
         version = self._manager_version()
@@ -215,6 +219,7 @@ class SimRun:
             bus=bus,
             robot=robot,
             request_ids=None if journal is None else journal.request_ids(),
+            manager=self.manager,
         )
         replaying = resumed
         history = HandHistory()  # a replay fills it again: it is the dead simulator's
@@ -270,7 +275,11 @@ def run_sim_node(options: SimNodeOptions) -> int:
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
         run = SimRun(
-            bus, holder["config"], journal=options.journal, recorder=options.wait_for_recorder
+            bus,
+            holder["config"],
+            journal=options.journal,
+            recorder=options.wait_for_recorder,
+            manager=options.bus.manager(),
         )
         holder["run"] = run
         done = threading.Event()

@@ -86,6 +86,7 @@ def run_planner(options: PlannerOptions) -> int:
             stale_after=options.stale_after,
             source=options.source,
             library_dir=options.library,
+            manager=options.bus.manager(),
         ).start()
         return NodeHandle(node.close)
 

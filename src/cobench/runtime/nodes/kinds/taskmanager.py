@@ -29,6 +29,8 @@ class TaskManagerOptions:
         authenticate: serve only requests signed with their agent's key.
         auth_secret: the agents' secret their keys are derived from (None: with
             ``authenticate``, ``$COBENCH_AUTH_SECRET``); only with ``authenticate``.
+        sign_key: the file of the key it signs its replies and messages with (None: it
+            signs nothing).
     """
 
     task: str
@@ -36,6 +38,7 @@ class TaskManagerOptions:
     bus: BusOptions
     authenticate: bool = False
     auth_secret: str | None = None
+    sign_key: Path | None = None
 
 
 def run_taskmanager(options: TaskManagerOptions) -> int:
@@ -43,6 +46,7 @@ def run_taskmanager(options: TaskManagerOptions) -> int:
     from cobench.paths import default_task_db
     from cobench.runtime.auth import AgentAuthenticator, check_secret
     from cobench.runtime.endpoints import EndpointError
+    from cobench.runtime.identity import ServerKey
     from cobench.runtime.tasktree.manager import TaskTreeManager
     from cobench.runtime.tasktree.store import StoreError, TaskStore
     from cobench.runtime.zenoh_bus import ZenohBus, ZenohOptions
@@ -71,7 +75,8 @@ def run_taskmanager(options: TaskManagerOptions) -> int:
     try:
         zenoh = ZenohOptions(listen=listen, connect=options.bus.connect, token=options.bus.token)
         definition = load_task_definition(options.task)
-    except (EndpointError, TaskDefinitionError, FileNotFoundError) as error:
+        signer = None if options.sign_key is None else ServerKey.from_file(options.sign_key)
+    except (EndpointError, TaskDefinitionError, FileNotFoundError, ValueError) as error:
         return _refuse(error)
     db = options.db or default_task_db(definition.name)
     try:
@@ -80,7 +85,9 @@ def run_taskmanager(options: TaskManagerOptions) -> int:
     except (ConnectionError, OSError) as error:
         return _refuse(error)
     try:
-        manager = TaskTreeManager(definition, store, manager_bus, authenticator=authenticator)
+        manager = TaskTreeManager(
+            definition, store, manager_bus, authenticator=authenticator, signer=signer
+        )
     except StoreError as error:
         refused = _refuse(error)
         manager_bus.close()
@@ -89,7 +96,8 @@ def run_taskmanager(options: TaskManagerOptions) -> int:
         print(
             f"task tree manager: task {definition.name!r} at version {manager.version}, "
             f"listening on {', '.join(listen)}, db {db}"
-            + (", authenticating agents" if authenticator is not None else ""),
+            + (", authenticating agents" if authenticator is not None else "")
+            + (f", signing as {signer.public}" if signer is not None else ""),
             flush=True,
         )
         stop.wait()
