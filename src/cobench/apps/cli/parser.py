@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.apps.cli.launch import add_parser as add_launch
 
     add_launch(commands)
+    from cobench.apps.cli.soak import add_parser as add_soak
+
+    add_soak(commands)
     return parser
 
 

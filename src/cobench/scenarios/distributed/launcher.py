@@ -6,8 +6,9 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from cobench.runtime.recording.topics import DEFAULT_RECORD_TOPICS
 from cobench.scenarios.config import Policy, ScenarioConfig
@@ -16,6 +17,9 @@ from cobench.scenarios.distributed.arguments import (
     scenario_arguments,
 )
 from cobench.scenarios.robot import TASK, social_force_params
+
+if TYPE_CHECKING:
+    from cobench.runtime.launch.supervisor import Supervisor
 
 
 def free_port() -> int:
@@ -28,15 +32,23 @@ def free_port() -> int:
 
 
 def run_distributed(
-    config: ScenarioConfig, *, log: IO[str] | None = None, record: Path | None = None
+    config: ScenarioConfig,
+    *,
+    log: IO[str] | None = None,
+    record: Path | None = None,
+    endpoint: str | None = None,
+    watch: Callable[[Supervisor], None] | None = None,
 ) -> dict[str, Any]:
     """Play ``config`` with each node in its own process; the ``cobench run --json`` object
     plus ``"processes"``. The nodes' log lines (``[name] ...``) go to ``log`` (stderr).
     With ``record`` (an ``.mcap`` path), a ``cobench record --sim-time`` process records the
     bus from before the first tick (``RecordingError`` at once if it cannot be written).
+    ``endpoint``: where the nodes join, held by the caller (who may have others there);
+    None: a free loopback port, held by the run. ``watch`` is given the run's supervisor
+    before its nodes start (``cobench soak`` kills them through it).
     ``RuntimeError`` if the episode did not run to its end (the simulator failed)."""
-    from cobench.runtime.launch.spec import LaunchSpec, NodeSpec, Restart, kind_command
     from cobench.runtime.identity import ServerKey
+    from cobench.runtime.launch.spec import LaunchSpec, NodeSpec, Restart, kind_command
     from cobench.runtime.launch.supervisor import Supervisor
     from cobench.runtime.signals import stop_on_signals
 
@@ -47,7 +59,9 @@ def run_distributed(
 
         record = check_output(record).resolve()
     with tempfile.TemporaryDirectory(prefix="cobench-distributed-") as folder:
-        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        held = endpoint is not None
+        if endpoint is None:
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
         database = Path(folder) / f"{TASK}.taskdb"
         result_path = Path(folder) / "result.json"
 
@@ -65,8 +79,9 @@ def run_distributed(
             argv = kind_command(name, args, endpoint)
             return NodeSpec(name, argv, restart, kind=name, max_restarts=max_restarts)
 
-        manager = ["--db", str(database), "--task", TASK, "--sign-key", str(signing)]
-        nodes = [node("taskmanager", manager)]
+        nodes = [
+            node("taskmanager", ["--db", str(database), "--task", TASK, "--sign-key", str(signing)])
+        ]
         if config.policy is not Policy.RANDOM:
             params = social_force_params(config)
             estimator = ["--lead", repr(params.lead), "--min-axis", repr(params.min_axis)]
@@ -80,7 +95,9 @@ def run_distributed(
             sim_args.append("--wait-for-recorder")
         nodes.append(node("sim", sim_args, Restart.ON_CRASH, SIM_RESTARTS))
         spec = LaunchSpec(tuple(nodes), endpoint=endpoint, source="cobench run --distributed")
-        supervisor = Supervisor(spec, out=stream, err=stream, finish_with="sim")
+        supervisor = Supervisor(spec, out=stream, err=stream, finish_with="sim", seed=not held)
+        if watch is not None:
+            watch(supervisor)
         with stop_on_signals(also=supervisor.stop):
             code = supervisor.run()
         if code != 0 or not result_path.exists():
