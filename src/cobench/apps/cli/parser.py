@@ -132,6 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.apps.cli.soak import add_parser as add_soak
 
     add_soak(commands)
+    from cobench.apps.cli.calibrate import add_parser as add_calibrate
+
+    add_calibrate(commands)
     return parser
 
 
