@@ -322,3 +322,67 @@ def test_a_tick_with_one_bad_arm_is_refused_and_no_arm_changes(parts: Any) -> No
         assert not any(arm.synced for arm in host.arms.values())
     finally:
         host.close()
+
+
+class _Flaky:
+    """An executive whose second tick raises once (and then ticks on), as a real one may
+    when the manager is out of reach past its patience."""
+
+    def __init__(self) -> None:
+        self.calls = 0
+        self.executing: str | None = None
+        self.done_order: list[str] = []
+        self.on_decision: Any = None
+
+    def tick(self, senses: Any) -> list[dict[str, Any]]:
+        self.calls += 1
+        if self.calls == 2:
+            raise RuntimeError("the manager is out of reach")
+        return [{"type": "tick", "t": senses.t, "call": self.calls}]
+
+    def job(self, arm: str) -> None:
+        return None
+
+
+def test_a_tick_that_raised_is_made_again_raising_and_the_new_executive_goes_on(
+    tmp_path: Path,
+) -> None:
+    import numpy as np
+
+    from cobench.robot.command_state import CommandState
+    from cobench.runtime.codec import encode
+    from cobench.runtime.distributed import ArmState, ExecutiveHost, JournalBus, TickRequest
+    from cobench.tasks import TaskTree
+
+    bus = InProcessBus()
+    tree = TaskTree(load_task_definition(TASK))
+    holding = CommandState.holding(0.0, np.zeros(5), 0.01).to_dict()
+    arm = ArmState([0.0] * 5, 0.01, False, [0.1, 0.2, 0.3], holding, 0.0)
+
+    def tick(seq: int) -> TickReply:
+        request = TickRequest(seq, seq * 0.01, None, 0.0, None, {}, {"arm": arm}, {})
+        return decode(bus.call(tick_service("robot"), encode(request), 5.0), TickReply)
+
+    path = tmp_path / "executive.journal"
+    hosts = []
+    for _ in range(2):
+        journal = JournalBus(bus, path, {"node": "executive"})
+        host = ExecutiveHost(
+            bus, "robot", ["arm"], lambda arms, world: _Flaky(), tree, journal=journal
+        )
+        hosts.append((host.start(), journal))
+        if len(hosts) == 1:
+            answers = [tick(1), tick(2), tick(2), tick(3)]  # the simulator asks 2 again
+            assert [a.ok for a in answers] == [True, False, True, True]
+            assert "the executive raised: the manager is out of reach" in answers[1].error
+            host.close()
+            journal.close()
+    resumed, journal = hosts[1]
+    try:
+        assert resumed.resumed == 4  # the raising one too, as it came
+        assert tick(3).events == answers[3].events  # the last tick's answer, as given
+        assert tick(4).events == [{"type": "tick", "t": 0.04, "call": 5}]  # as the dead one's would
+    finally:
+        resumed.close()
+        journal.close()
+        bus.close()

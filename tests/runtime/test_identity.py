@@ -11,6 +11,7 @@ import stat
 import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import suppress
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,15 @@ def test_a_reply_not_signed_for_this_very_request_is_refused(
         signed = signed.replace(*change)
     with pytest.raises(UnverifiedError, match=why):
         VERIFIER.check_reply(service, request_, signed)
+
+
+def test_a_signature_member_moved_or_rewritten_is_refused() -> None:
+    signed = KEY.sign_reply(ADJUST, REQUEST, ANSWER)
+    without_comma = signed.replace(b',"signature"', b'"signature"')
+    with pytest.raises(UnverifiedError, match="altered"):
+        VERIFIER.check_reply(ADJUST, REQUEST, without_comma)
+    with pytest.raises(UnverifiedError):  # a comma more: not the bytes that were signed
+        VERIFIER.check_reply(ADJUST, REQUEST, signed.replace(b',"signature"', b',,"signature"'))
 
 
 def test_another_key_and_an_unsigned_reply_are_refused() -> None:
@@ -147,6 +157,37 @@ def test_a_client_with_the_manager_s_key_works_as_ever(
     assert client.snapshot()["version"] == 1 == manager.version
     assert "signature" not in json.loads(states[-1])  # given without it
     assert json.loads(states[-1])["version"] == 1
+
+
+def test_an_old_signed_snapshot_is_no_answer_to_a_new_request(
+    signed_manager: tuple[InProcessBus, TaskTreeManager],
+) -> None:
+    bus, _ = signed_manager
+    old = bus.call(GET, b"{}")  # anyone on the bus can get one signed for "{}"
+    assert VERIFIER.check_reply(GET, b"{}", old)
+    asked: list[bytes] = []
+    client = TaskTreeClient(SpyBus(bus, asked), manager=VERIFIER)  # type: ignore[arg-type]
+    client.snapshot()
+    client.snapshot()
+    assert len(set(asked)) == 2  # each with a nonce of its own
+    assert b"{}" not in asked
+    with pytest.raises(UnverifiedError, match="for this request"):
+        VERIFIER.check_reply(GET, asked[0], old)
+
+
+class SpyBus:
+    """A bus that keeps the requests of the calls made through it."""
+
+    def __init__(self, bus: Bus, asked: list[bytes]) -> None:
+        self.bus = bus
+        self.asked = asked
+
+    def call(self, service: str, request: bytes, timeout: float = 5.0, **options: Any) -> bytes:
+        self.asked.append(request)
+        return self.bus.call(service, request, timeout, **options)
+
+    def __getattr__(self, name: str) -> Callable[..., Any]:
+        return getattr(self.bus, name)  # type: ignore[no-any-return]
 
 
 def test_a_client_with_another_key_refuses_the_answers_and_believes_nothing(
@@ -231,19 +272,31 @@ def test_a_rogue_manager_that_answers_first_is_refused_over_zenoh(
     lies = {"ok": True, "error": "", "version": 99, "code": "", "reason": ""}
     rogue_answers: list[bytes] = []
     rogue_gets: list[bytes] = []
+    genuine: list[bytes] = []  # a snapshot the manager signed, for another request
 
     def rogue(payload: bytes, reply: Reply) -> None:
         rogue_answers.append(payload)
-        reply(rogue_key.sign_reply(ADJUST, payload, encode(lies)))
+        if len(rogue_answers) % 2:
+            reply(rogue_key.sign_reply(ADJUST, payload, encode(lies)))
+        else:
+            raise RuntimeError("a rogue that fails")  # an error reply, first
 
     def rogue_get(payload: bytes, reply: Reply) -> None:
         rogue_gets.append(payload)
+        if len(rogue_gets) % 2:
+            reply(genuine[0])  # the manager's own signature, replayed
+            return
         snapshot = {**manager.snapshot(), "version": 99}
         reply(encode({"ok": True, "version": 99, "snapshot": snapshot}))
 
     states: list[dict[str, Any]] = []
     try:
         manager.start()
+        deadline = time.monotonic() + 20.0
+        while not genuine:  # the rogue asks the manager itself, as anyone on the bus can
+            assert time.monotonic() < deadline, "the rogue never reached the manager"
+            with suppress(TimeoutError):
+                genuine.append(rogue_bus.call(GET, b"{}", 2.0))
         rogue_bus.serve(ADJUST, rogue)
         rogue_bus.serve(GET, rogue_get)
         subscribe_verified(
@@ -263,16 +316,19 @@ def test_a_rogue_manager_that_answers_first_is_refused_over_zenoh(
                 if len(rogue_gets) > asked:
                     break
                 time.sleep(0.05)
-            version = client.apply("claim", "join_bases", "robot")
+            version = client.apply("claim", "join_bases", "robot")  # the rogue lies
+            assert client.apply("claim", "place_top", "human") == 2  # the rogue fails first
+            assert client.snapshot()["version"] == 2  # the rogue replays a signature
             rogue_bus.publish(STATE, encode({**manager.snapshot(), "version": 99}))
             rogue_bus.publish(STATE, rogue_key.sign_message(STATE, encode({"version": 98})))
             time.sleep(0.5)
-        assert version == 1 == manager.version  # the manager's answer, not the rogue's 99
-        assert rogue_answers, "the rogue was never asked: the test proves nothing"
+        assert version == 1  # the manager's answer, not the rogue's 99
+        assert manager.version == 2
+        assert len(rogue_answers) == 2, "the rogue was not asked: the test proves nothing"
         assert "refused an answer of /task_tree/adjust" in caplog.text
+        assert "refused an error reply of /task_tree/adjust" in caplog.text
         assert "refused an answer of /task_tree/get" in caplog.text
-        assert [state["version"] for state in states] == [1]  # the rogue's never came through
-        assert client.snapshot()["version"] == 1
+        assert [state["version"] for state in states] == [1, 2]  # never the rogue's
     finally:
         manager.stop()
         store.close()

@@ -76,7 +76,17 @@ def _detach(payload: bytes) -> tuple[bytes, bytes]:
     found = _SUFFIX.search(payload)
     if found is None:
         raise UnverifiedError("it is not signed (no signature at its end)")
-    return payload[: found.start()] + b"}", bytes.fromhex(found["signature"].decode())
+    body = payload[: found.start()] + b"}"
+    signature = bytes.fromhex(found["signature"].decode())
+    try:
+        exact = _attach(body, signature) == payload
+    except ValueError:
+        exact = False
+    if not exact:  # a comma dropped or added: the bytes taken would not be those signed
+        raise UnverifiedError(
+            "it is not signed as the manager signs (the signature's member is altered)"
+        )
+    return body, signature
 
 
 def _check_hex_key(text: str, what: str) -> bytes:

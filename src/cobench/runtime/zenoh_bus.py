@@ -248,6 +248,10 @@ class ZenohBus:
                     log.warning("refused an answer of %s: %s", service, why)
                     continue
                 error = bytes(reply.err.payload.to_bytes())
+                if accept is not None:  # an error is no answer of the trusted server's
+                    refused.append(f"an error reply: {error[:200].decode(errors='replace')}")
+                    log.warning("refused an error reply of %s", service)
+                    continue
                 if not error.startswith(_SERVER_ERROR):  # Zenoh's own (a timeout)
                     break
                 raise ServiceError(error[len(_SERVER_ERROR) :].decode(errors="replace"))

@@ -23,7 +23,8 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "average. Checks after each episode that it is the embedded one byte for byte, that "
         "its recording replays and that the client heard it; reports the memory and file "
         "descriptor growth of the soak and the gateway after warm-up. Exit 0 when nothing "
-        f"failed, memory grew under {MAX_RSS_GROWTH:.0%} and no descriptor leaked; else 1.",
+        f"failed, memory grew under {MAX_RSS_GROWTH:.0%} and no descriptor leaked; else 1 "
+        "(also with fewer than 10 episodes: too few to measure growth).",
     )
     length = soak.add_mutually_exclusive_group(required=True)
     length.add_argument("--hours", type=float, help="how long")

@@ -30,6 +30,8 @@ def usage(pid: int) -> Usage:
         fds = len(os.listdir(f"/proc/{pid}/fd"))
     except FileNotFoundError:
         raise ProcessLookupError(f"no process {pid}") from None
+    if "VmRSS" not in fields:  # a zombie: it has ended, not yet reaped
+        raise ProcessLookupError(f"process {pid} has ended")
     rss_kib = int(fields["VmRSS"].split()[0])
     return Usage(rss=rss_kib * 1024, fds=fds)
 

@@ -277,15 +277,21 @@ def _soak(
         episode.seconds = round(time.monotonic() - started, 2)
         episode.kills = killer.kills
         time.sleep(0.2)  # the last states reach the client
-        episode.heard = client.count("/task_tree/state") - heard_before
         episodes.append(episode)
         path.unlink(missing_ok=True)
+        broken = False  # the client or the gateway is gone: a finding, and the soak ends
+        try:
+            episode.heard = client.count("/task_tree/state") - heard_before
+        except RuntimeError as error:
+            episode.error, broken = _also(episode.error, f"the client failed: {error}"), True
+        if gateway.poll() is not None:
+            died = f"the gateway died ({gateway.returncode})"
+            episode.error, broken = _also(episode.error, died), True
+        if broken:
+            out.write(f"soak: episode {index}: {episode.error}; stopping\n")
+            break
         samples["soak"].append(usage(os.getpid()))
         samples["gateway"].append(usage(gateway.pid))
-        if gateway.poll() is not None:
-            episode.error = (episode.error + "; " if episode.error else "") + "the gateway died"
-            out.write(f"soak: episode {index}: {episode.error}\n")
-            break
         _progress(out, episode, samples, time.monotonic() - began, log)
     seconds = time.monotonic() - began
     grown = {}
@@ -293,6 +299,10 @@ def _soak(
         if len(series) >= 10:
             grown[name] = growth(series)
     return SoakReport(seconds, episodes, samples, grown, client_kind)
+
+
+def _also(error: str, more: str) -> str:
+    return f"{error}; {more}" if error else more
 
 
 def _judge(
@@ -357,7 +367,7 @@ class _Killer:
         alive = {
             p["name"]: p["pid"]
             for p in supervisor.processes()
-            if p["name"] in KILLABLE and p["pid"] is not None and p["exit"] is None
+            if p["name"] in KILLABLE and p["pid"] is not None and p["running"]
         }
         victim = self.chaos.due(time.monotonic(), sorted(alive))
         if victim is None:
@@ -381,24 +391,23 @@ def _start_gateway(endpoint: str, origin: str | None) -> tuple[subprocess.Popen[
         argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
     )
     assert process.stdout is not None
-    deadline = time.monotonic() + 60.0
     seen: list[str] = []
-    while time.monotonic() < deadline:
-        line = process.stdout.readline()
-        if not line:
-            break
-        seen.append(line)
-        if "gateway node ready" in line:
-            threading.Thread(target=_drain, args=(process.stdout,), daemon=True).start()
-            return process, port
+    ready = threading.Event()
+    threading.Thread(target=_read, args=(process.stdout, seen, ready), daemon=True).start()
+    if ready.wait(60.0):
+        return process, port
     process.kill()
     process.wait(timeout=10)
-    raise RuntimeError("the gateway did not start:\n" + "".join(seen))
+    raise RuntimeError("the gateway did not start within 60 s:\n" + "".join(seen[-20:]))
 
 
-def _drain(stream: IO[str]) -> None:
-    for _ in stream:
-        pass
+def _read(stream: IO[str], seen: list[str], ready: threading.Event) -> None:
+    """Keep the last lines of ``stream``; set ``ready`` at the gateway's ready line."""
+    for line in stream:
+        seen.append(line)
+        del seen[:-50]
+        if "gateway node ready" in line:
+            ready.set()
 
 
 class WebSocketClient:
@@ -487,8 +496,10 @@ class BrowserClient:
         )
         self._thread.start()
         self._ready.wait(60.0)
-        if self._error:
-            raise RuntimeError(f"the browser did not start: {self._error[0]}")
+        if self._error or not self._ready.is_set():
+            self.close()
+            why = self._error[0] if self._error else "no page within 60 s"
+            raise RuntimeError(f"the browser did not start: {why}")
 
     def _run(self, sync_playwright: Any, url: str) -> None:  # Playwright: one thread only
         try:

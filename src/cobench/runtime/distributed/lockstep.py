@@ -326,8 +326,11 @@ class ExecutiveHost:
                 self._sync(request)
                 if self.resumed == 0:
                     self._reconcile()  # as the journal's first executive did
-                self._last = (request.seq, self._tick(request))
                 self.resumed += 1
+                try:
+                    self._last = (request.seq, self._tick(request))
+                except Exception:  # it raised for the dead one too: answered, then asked again
+                    log.exception("executive %s: tick %d raised again", self.agent, request.seq)
         finally:
             self._replaying = False
         if self._last is not None:

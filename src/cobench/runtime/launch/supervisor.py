@@ -183,7 +183,8 @@ class Supervisor:
 
     def processes(self) -> list[dict[str, Any]]:
         """One entry per node: name, kind, pid (the latest process), every pid, restarts,
-        and the last exit code (``None`` while running or never started)."""
+        whether it is running now, and the last exit code (``None`` until one has ended:
+        a node restarted after a crash keeps its predecessor's)."""
         return [
             {
                 "name": child.spec.name,
@@ -192,6 +193,7 @@ class Supervisor:
                 "pids": list(child.pids),
                 "restarts": child.restarts,
                 "exit": child.last_code,
+                "running": child.running,
             }
             for child in self.children
         ]

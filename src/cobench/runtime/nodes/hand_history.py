@@ -18,7 +18,7 @@ from collections import deque
 
 import msgspec
 
-from cobench.runtime.bus import Bus, Reply, ServiceUnavailableError, Subscription
+from cobench.runtime.bus import Bus, Reply, ServiceError, ServiceUnavailableError, Subscription
 from cobench.runtime.codec import MessageError, decode, encode
 from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, checked_hand_position
@@ -86,7 +86,7 @@ def fetch_hand_history(
     except ServiceUnavailableError:
         log.info("no hand history on %s within %.1f s: starting from no samples", service, timeout)
         return None
-    except MessageError as error:
-        log.warning("the hand history on %s is malformed (%s): starting from none", service, error)
+    except (MessageError, ServiceError) as error:
+        log.warning("the hand history on %s failed (%s): starting from no samples", service, error)
         return None
     return samples

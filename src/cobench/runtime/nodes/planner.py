@@ -32,6 +32,7 @@ import logging
 import math
 import threading
 import time
+import uuid
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -62,6 +63,7 @@ from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, decode_hand_position
 from cobench.runtime.recording.observation import HandWindows, publish_decision
 from cobench.runtime.tasktree.manager import GET, STATE
+from cobench.runtime.tasktree.messages import GetRequest
 from cobench.socialforce import SocialForceField, SocialForceParams
 
 log = logging.getLogger(__name__)
@@ -318,9 +320,12 @@ class PlannerNode:
                 if self._closed or self._snapshot is not None:
                     return
             try:
-                accept = None if self.manager is None else self.manager.accepts_reply(GET, b"{}")
+                request, accept = b"{}", None
+                if self.manager is not None:  # a fresh nonce: no old signed answer passes
+                    request = encode(GetRequest(nonce=uuid.uuid4().hex))
+                    accept = self.manager.accepts_reply(GET, request)
                 wait = max(self._get_retry, 0.2)
-                payload = self.bus.call(GET, b"{}", timeout=wait, accept=accept)
+                payload = self.bus.call(GET, request, timeout=wait, accept=accept)
             except BusClosedError:
                 return
             except (ServiceUnavailableError, ServiceError) as error:  # the manager may be late

@@ -23,7 +23,7 @@ from cobench.runtime.bus import DEFAULT_TIMEOUT, Bus
 from cobench.runtime.codec import decode, encode
 from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.tasktree.manager import ADJUST, GET
-from cobench.runtime.tasktree.messages import AdjustReply, AdjustRequest, GetReply
+from cobench.runtime.tasktree.messages import AdjustReply, AdjustRequest, GetReply, GetRequest
 from cobench.runtime.tasktree.ops import TaskTreeOps
 from cobench.tasks import (
     AlreadyClaimedError,
@@ -173,9 +173,14 @@ class TaskTreeClient(TaskTreeOps):
 
     # -- queries --------------------------------------------------------------------------
 
-    def snapshot(self) -> dict[str, Any]:
-        """The manager's last persisted snapshot."""
-        reply = decode(self._call(GET, b"{}"), GetReply)
+    def snapshot(self, *, nonce: str | None = None) -> dict[str, Any]:
+        """The manager's last persisted snapshot. A client that checks the manager's
+        signature asks with a ``nonce`` (a fresh one unless given), so an old signed answer
+        cannot pass for this one."""
+        if nonce is None and self.manager is not None:
+            nonce = uuid.uuid4().hex
+        request = b"{}" if nonce is None else encode(GetRequest(nonce=nonce))
+        reply = decode(self._call(GET, request), GetReply)
         if not reply.ok:
             raise RuntimeError(f"task tree manager refused the snapshot request: {reply.error}")
         return reply.snapshot

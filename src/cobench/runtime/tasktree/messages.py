@@ -49,8 +49,11 @@ class AdjustReply(msgspec.Struct, frozen=True, omit_defaults=False):
     reason: str = ""
 
 
-class GetRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    """Ask for the current, persisted snapshot."""
+class GetRequest(msgspec.Struct, forbid_unknown_fields=True, frozen=True, omit_defaults=True):
+    """Ask for the current, persisted snapshot. ``nonce`` makes the request unique, so that a
+    signed answer (``cobench.runtime.identity``) cannot be replayed to a later request."""
+
+    nonce: RequestId | None = None
 
 
 class GetReply(msgspec.Struct, frozen=True):

@@ -68,8 +68,10 @@ class PatientTaskTree(TaskTreeOps):
         )
 
     def snapshot(self) -> dict[str, Any]:
-        """The manager's snapshot."""
-        return dict(self._patiently("a snapshot", self.client.snapshot))
+        """The manager's snapshot, asked under one nonce from ``request_ids`` when the client
+        checks the manager's signature (the same in a replay)."""
+        nonce = self.request_ids() if self.client.manager is not None else None
+        return dict(self._patiently("a snapshot", lambda: self.client.snapshot(nonce=nonce)))
 
     def close(self) -> None:
         """Close the client."""

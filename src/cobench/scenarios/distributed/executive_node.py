@@ -21,6 +21,7 @@ from cobench.runtime.distributed import (
     manager_version,
 )
 from cobench.runtime.identity import ServerVerifier
+from cobench.runtime.nodes.hand_history import fetch_hand_history
 from cobench.runtime.nodes.messages import (
     HAND_TOPIC,
     decode_hand_position,
@@ -57,18 +58,39 @@ def start_executive(
     journaled = None
     if journal is not None:
         journaled = JournalBus(bus, journal, {"node": "executive", **summary(config)})
-        try:
-            if journaled.resumed:
-                check_same_manager(journaled, lambda: manager_version(bus, STARTUP, manager))
-        except Exception:
-            journaled.close()
-            raise
+    opened: list[Any] = [] if journaled is None else [journaled]
+    try:
+        if journaled is not None and journaled.resumed:
+            check_same_manager(journaled, lambda: manager_version(bus, STARTUP, manager))
+        host = _serve_executive(bus, config, journaled, manager, opened)
+    except BaseException:
+        for part in reversed(opened):  # nothing half-built outlives a failed start
+            part.close()
+        raise
+    if host.resumed:
+        print(
+            f"executive: made {host.resumed} ticks again; serving from tick {host.resumed + 1}",
+            flush=True,
+        )
+    return host
+
+
+def _serve_executive(
+    bus: Bus,
+    config: ScenarioConfig,
+    journaled: JournalBus | None,
+    manager: ServerVerifier | None,
+    opened: list[Any],
+) -> ExecutiveHost:
+    """Build the executive's parts (each added to ``opened`` as it is made), then start it."""
     calls: Bus = bus if journaled is None else journaled
     ids = None if journaled is None else journaled.request_ids()
     client = TaskTreeClient(calls, manager=manager)
     tree = PatientTaskTree(client, patience=STARTUP, request_ids=ids)
     plans = plans_of(tree.snapshot())
     feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN, journal=journaled)
+    if feed is not None:
+        opened.append(feed)
 
     def build(arms: Mapping[str, RemoteArm], world: dict[str, Any]) -> Any:
         return robot_executive(
@@ -85,26 +107,23 @@ def start_executive(
         status={"config": summary(config)},
         journal=journaled,
     )
-    decisions = DecisionPublisher(calls, host, social_force_params(config))
+    resumed = journaled is not None and journaled.resumed
+    decisions = DecisionPublisher(
+        calls, host, social_force_params(config), history=bus if resumed else None
+    )
+    opened.append(decisions)
     close = host.close
+    opened.append(host)
 
     def close_all() -> None:
         close()
-        decisions.close()
-        if feed is not None:
-            feed.close()
-        if journaled is not None:
-            journaled.close()
+        for part in reversed(opened[:-1]):
+            part.close()
 
     host.close = close_all  # type: ignore[method-assign]
     if journaled is not None and journaled.resumed:
-        print(f"executive: resuming the episode from {journal}", flush=True)
+        print(f"executive: resuming the episode from {journaled.path}", flush=True)
     host.start()
-    if host.resumed:
-        print(
-            f"executive: made {host.resumed} ticks again; serving from tick {host.resumed + 1}",
-            flush=True,
-        )
     return host
 
 
@@ -116,16 +135,33 @@ class DecisionPublisher:
 
     The samples come from ``/hand/position``; before publishing, it waits (up to
     ``timeout``) for the tick's newest sample, which the simulator published before the tick
-    (unless it is a restarted executive and the sample went out before it listened).
+    (unless it is a restarted executive and the sample went out before it listened). Given
+    a ``history`` bus (a restarted executive), it first asks there for the samples the
+    simulator kept (``/hand/position/history``), so its first windows are whole.
     """
 
-    def __init__(self, bus: Bus, host: ExecutiveHost, params: Any, *, timeout: float = 3.0) -> None:
+    def __init__(
+        self,
+        bus: Bus,
+        host: ExecutiveHost,
+        params: Any,
+        *,
+        timeout: float = 3.0,
+        history: Bus | None = None,
+    ) -> None:
         self.bus = bus
         self.host = host
         self.timeout = timeout
         self.windows = HandWindows(params)
         self._arrived = threading.Condition()
         self._subscription = bus.subscribe(HAND_TOPIC, self._on_hand)
+        if history is not None:  # not through the journal: the samples are not an answer
+            kept = sorted(fetch_hand_history(history, HAND_TOPIC) or [], key=lambda s: s.t)
+            with self._arrived:
+                for sample in kept:
+                    newest = self.windows.newest(HUMAN)
+                    if newest is None or sample.t > newest:
+                        self.windows.add(HUMAN, sample.t, sample.position()[:2])
         host.executive.on_decision = self.publish
 
     def close(self) -> None:
