@@ -18,18 +18,18 @@ from cobench.perception.calibration import (
     BoardSpec,
     CalibrationError,
     CameraPose,
-    Intrinsics,
     board_image,
     estimate_camera_pose,
 )
+from cobench.scene.camera import CameraIntrinsics
 from cobench.sim.calibration_board import board_pose, render_with_board
 
 SPEC = BoardSpec()
 
 
-def _view(pose: Any, seed: int = 0) -> tuple[Any, Any, Any, Intrinsics]:
+def _view(pose: Any, seed: int = 0) -> tuple[Any, Any, Any, CameraIntrinsics]:
     rgb, depth, truth, k = render_with_board(board_image(SPEC, 2000.0), SPEC.size, pose, seed=seed)
-    return rgb, depth, truth, Intrinsics(k.width, k.height, k.fx, k.fy, k.cx, k.cy)
+    return rgb, depth, truth, k
 
 
 def _errors(found: CameraPose, truth: Any) -> tuple[float, float]:

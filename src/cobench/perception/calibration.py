@@ -26,6 +26,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from cobench.scene.camera import CameraIntrinsics
+
 FloatArray = NDArray[np.float64]
 
 MIN_CORNERS = 8
@@ -78,21 +80,6 @@ def board_image(spec: BoardSpec, pixels_per_metre: float = 4000.0) -> NDArray[np
     size = (round(width * pixels_per_metre), round(height * pixels_per_metre))
     image: NDArray[np.uint8] = spec.board().generateImage(size, marginSize=0)
     return image
-
-
-@dataclass(frozen=True, slots=True)
-class Intrinsics:
-    """A pinhole camera: focal lengths and principal point (pixels), image size."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    def matrix(self) -> FloatArray:
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,7 +149,7 @@ class CameraPose:
 
 def estimate_camera_pose(
     rgb: NDArray[np.uint8],
-    intrinsics: Intrinsics,
+    intrinsics: CameraIntrinsics,
     spec: BoardSpec,
     table_from_board: FloatArray,
     depth: NDArray[np.floating[Any]] | None = None,
@@ -215,7 +202,7 @@ def _fit_plane(
     camera_from_board: FloatArray,
     corners: NDArray[np.floating[Any]],
     depth: NDArray[np.floating[Any]],
-    intrinsics: Intrinsics,
+    intrinsics: CameraIntrinsics,
 ) -> tuple[FloatArray, int]:
     """The board's pose with its tilt and distance from the depth points inside its corners
     (:func:`_plane_along_rays`); the corners' pose where too few depths are valid."""

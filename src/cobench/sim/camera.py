@@ -7,7 +7,6 @@ pinhole model of the camera and moved into the world frame.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -15,6 +14,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobench.scene import layout
+from cobench.scene.camera import CameraIntrinsics
+
+__all__ = ["CameraIntrinsics", "PointCloud", "RgbdCamera"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -29,24 +31,6 @@ class PointCloud:
 
     def __len__(self) -> int:
         return int(self.xyz.shape[0])
-
-
-@dataclass(frozen=True, slots=True)
-class CameraIntrinsics:
-    """Pinhole intrinsics in pixels."""
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-
-    @classmethod
-    def from_fovy(cls, width: int, height: int, fovy_deg: float) -> CameraIntrinsics:
-        """MuJoCo's camera model: square pixels, vertical field of view ``fovy``."""
-        f = (height / 2) / math.tan(math.radians(fovy_deg) / 2)
-        return cls(width, height, f, f, (width - 1) / 2, (height - 1) / 2)
 
 
 class RgbdCamera:

@@ -140,13 +140,14 @@ def _images(args: argparse.Namespace, spec: Any, pose: Any) -> tuple[Any, Any, A
     """Colour, depth (or None), intrinsics and, in simulation, the camera's true pose."""
     import numpy as np
 
-    from cobench.perception.calibration import Intrinsics, board_image
+    from cobench.perception.calibration import board_image
+    from cobench.scene.camera import CameraIntrinsics
 
     if args.sim:
         from cobench.sim.calibration_board import render_with_board
 
         rgb, depth, truth, k = render_with_board(board_image(spec, 2000.0), spec.size, pose)
-        return rgb, depth, Intrinsics(k.width, k.height, k.fx, k.fy, k.cx, k.cy), truth
+        return rgb, depth, k, truth
     if args.intrinsics is None:
         raise ValueError("--image needs --intrinsics FX,FY,CX,CY (the camera's, in pixels)")
     fx, fy, cx, cy = _numbers(args.intrinsics, "--intrinsics", (4,))
@@ -156,7 +157,8 @@ def _images(args: argparse.Namespace, spec: Any, pose: Any) -> tuple[Any, Any, A
         measured = np.load(args.depth)
         if measured.shape != image.shape[:2]:
             raise ValueError(f"--depth is {measured.shape}, the image {image.shape[:2]}")
-    return image, measured, Intrinsics(image.shape[1], image.shape[0], fx, fy, cx, cy), None
+    intrinsics = CameraIntrinsics(image.shape[1], image.shape[0], fx, fy, cx, cy)
+    return image, measured, intrinsics, None
 
 
 def _read_png(path: Path) -> Any:
