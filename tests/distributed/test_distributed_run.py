@@ -181,7 +181,7 @@ def test_a_distributed_recording_that_cannot_be_written_starts_nothing(tmp_path:
 
 def _kill_mid_episode(run: DistributedRun, node: str, after: float = 1.5) -> int:
     pid = run.pid(node)
-    run.wait_for_line("[sim] sim node ready")
+    run.wait_for_line("[sim] sim: every node answered; playing the episode")
     # The episode is under way (fig5 takes about 5 s of wall time): 1.5 s in, the right arm
     # is on its first skill; 3 s in, the push that follows.
     time.sleep(after)

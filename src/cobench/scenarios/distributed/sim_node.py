@@ -198,6 +198,8 @@ class SimRun:
                 f"{journal.path}",
                 flush=True,
             )
+        else:
+            print("sim: every node answered; playing the episode", flush=True)
 
         def robot(episode: Episode) -> RemoteExecutive:
             def sample_time() -> float | None:
