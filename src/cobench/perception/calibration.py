@@ -255,16 +255,11 @@ def _plane_along_rays(
 
 
 def _rotation_between(a: FloatArray, b: FloatArray) -> FloatArray:
-    """The smallest rotation taking unit vector ``a`` to unit vector ``b``."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s, c = float(np.linalg.norm(axis)), float(a @ b)
-    if s < 1e-12:
-        return np.eye(3)
-    k = axis / s
-    skew = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.asarray(np.eye(3) + s * skew + (1 - c) * skew @ skew, dtype=np.float64)
+    """The smallest rotation taking direction ``a`` to direction ``b``."""
+    from scipy.spatial.transform import Rotation  # type: ignore[import-untyped]
+
+    turn, _ = Rotation.align_vectors(b[None, :], a[None, :])
+    return np.asarray(turn.as_matrix(), dtype=np.float64)
 
 
 def _inverse(transform: FloatArray) -> FloatArray:
@@ -275,7 +270,7 @@ def _inverse(transform: FloatArray) -> FloatArray:
 
 
 def _quaternion_xyzw(rotation: FloatArray) -> tuple[float, float, float, float]:
-    from scipy.spatial.transform import Rotation  # type: ignore[import-untyped]
+    from scipy.spatial.transform import Rotation
 
     x, y, z, w = Rotation.from_matrix(rotation).as_quat()
     return float(x), float(y), float(z), float(w)

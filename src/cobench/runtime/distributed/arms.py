@@ -10,6 +10,7 @@ with the tick's reply, for the simulator to play from then on.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import msgspec
@@ -44,6 +45,18 @@ class ArmState(msgspec.Struct, frozen=True):
     now: float
 
 
+@dataclass(frozen=True, slots=True)
+class Reading:
+    """An :class:`ArmState` checked and parsed (:meth:`RemoteArm.read`)."""
+
+    now: float
+    q: FloatArray
+    gripper: float
+    settling: bool
+    tcp: FloatArray
+    command: CommandState
+
+
 class RemoteArm:
     """``ArmController`` of an arm stepped elsewhere, synchronised once a tick (:meth:`sync`).
 
@@ -68,6 +81,11 @@ class RemoteArm:
     def sync(self, state: ArmState) -> None:
         """Take the simulator's measurement and command state; ``ValueError`` if the state
         is malformed (then nothing changes)."""
+        self.take(self.read(state))
+
+    def read(self, state: ArmState) -> Reading:
+        """``state`` checked and parsed, changing nothing (``ValueError`` if malformed): a
+        host checks every arm of a tick before it takes any (:meth:`take`)."""
         q = np.array(state.q, dtype=np.float64)
         if q.shape != self._q.shape or not np.isfinite(q).all():
             raise ValueError(
@@ -79,8 +97,14 @@ class RemoteArm:
         command = CommandState.from_dict(state.command)
         if not np.isfinite(state.now):
             raise ValueError(f"arm {self.name}: expected a finite time, got {state.now!r}")
-        self._now, self._q, self._gripper = float(state.now), q, float(state.gripper)
-        self._settling, self._tcp, self.command = bool(state.settling), tcp, command
+        return Reading(
+            float(state.now), q, float(state.gripper), bool(state.settling), tcp, command
+        )
+
+    def take(self, reading: Reading) -> None:
+        """Take a state :meth:`read` checked."""
+        self._now, self._q, self._gripper = reading.now, reading.q, reading.gripper
+        self._settling, self._tcp, self.command = reading.settling, reading.tcp, reading.command
         self.synced = True
 
     # -- ArmController ------------------------------------------------------------------

@@ -45,7 +45,7 @@ from cobench.planning import ForceFn, read_task_view
 from cobench.robot.command_state import CommandState
 from cobench.runtime.bus import Bus, Reply, ServiceUnavailableError, Subscription
 from cobench.runtime.codec import MessageError, decode, encode
-from cobench.runtime.distributed.arms import ArmState, RemoteArm
+from cobench.runtime.distributed.arms import ArmState, Reading, RemoteArm
 from cobench.runtime.distributed.journal import JournalBus
 from cobench.runtime.executive import (
     ArmReading,
@@ -323,7 +323,7 @@ class ExecutiveHost:
         try:
             for payload in journal.received(tick_service(self.agent)):
                 request = decode(payload, TickRequest, max_bytes=MAX_TICK_BYTES)
-                self._sync(request)
+                self._sync(request, self._read(request))
                 if self.resumed == 0:
                     self._reconcile()  # as the journal's first executive did
                 self.resumed += 1
@@ -388,13 +388,12 @@ class ExecutiveHost:
                 )
             )
         try:
-            for name, state in request.arms.items():
-                RemoteArm(name, self.arms[name].arm).sync(state)  # checked before any change
+            readings = self._read(request)  # every arm checked before any changes
         except ValueError as error:
             return encode(TickReply(seq=request.seq, ok=False, error=str(error)))
         if self.journal is not None:
             self.journal.receive(tick_service(self.agent), payload)
-        self._sync(request)
+        self._sync(request, readings)
         if self.first is None:
             self.first = request
             if self.resumed == 0:
@@ -403,10 +402,14 @@ class ExecutiveHost:
         self._last = (request.seq, answer)
         return answer
 
-    def _sync(self, request: TickRequest) -> None:
-        """Bring the arms and the world to the tick's (a checked request)."""
-        for name, state in request.arms.items():
-            self.arms[name].sync(state)
+    def _read(self, request: TickRequest) -> dict[str, Reading]:
+        """The tick's arm states, checked (``ValueError`` naming the first bad one)."""
+        return {name: self.arms[name].read(state) for name, state in request.arms.items()}
+
+    def _sync(self, request: TickRequest, readings: Mapping[str, Reading]) -> None:
+        """Bring the arms and the world to the tick's."""
+        for name, reading in readings.items():
+            self.arms[name].take(reading)
         self.world.clear()
         self.world.update(request.world)
         self.request = request

@@ -117,7 +117,7 @@ class SimRun:
 
     def _same_manager(self, journal: JournalBus) -> None:
         """Resuming: the manager must have the tree the journal saw (not a fresh one)."""
-        check_same_manager(journal, lambda: self._manager_version())
+        check_same_manager(journal, self._manager_version)
 
     def _manager_version(self) -> int:
         return manager_version(self.bus, self.startup, self.manager)
