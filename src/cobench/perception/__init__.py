@@ -1,7 +1,8 @@
 """Perception (paper §III-A): the human's gloved hand from RGB-D point clouds, in real time.
 
-Pure numpy and numba: no simulator, no network, no clock (a cloud carries its time). Camera
-adapters with heavy dependencies (``cobench.perception.mcap``) import them lazily.
+Pure numpy and numba: no simulator, no network, no clock (a cloud carries its time). The
+camera sources (``cobench.perception.camera_source``: RealSense, Kinect, ROS 2, MCAP) import
+their SDKs only when one is opened.
 
 >>> import numpy as np
 >>> from cobench.perception import HandTracker

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 
 class CloudLike(Protocol):
@@ -76,3 +76,21 @@ def check_cloud(cloud: CloudLike) -> tuple[NDArray[np.float32], NDArray[np.uint8
         np.ascontiguousarray(rgb),
         float(t),
     )
+
+
+def check_transform(
+    transform: ArrayLike | None, name: str = "camera_to_world"
+) -> NDArray[np.float64]:
+    """A rigid 4x4 transform as float64 (None: the identity); ``ValueError`` naming ``name``
+    if it is not finite, not 4x4, or not a rotation and a translation."""
+    if transform is None:
+        return np.eye(4)
+    matrix = np.asarray(transform, dtype=np.float64)
+    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+        raise ValueError(f"{name} must be a finite 4x4 matrix, got shape {matrix.shape}")
+    if not np.allclose(matrix[3], [0.0, 0.0, 0.0, 1.0]):
+        raise ValueError(f"{name} must be a rigid transform (last row 0, 0, 0, 1)")
+    rotation = matrix[:3, :3]
+    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6):
+        raise ValueError(f"{name}'s rotation part must be orthonormal")
+    return matrix

@@ -16,6 +16,7 @@ use: ``pip install 'mcap>=1.2' 'mcap-ros2-support>=0.5'``. Decoding a message
 
 from __future__ import annotations
 
+import base64
 import importlib
 import math
 from collections.abc import Generator, Iterable
@@ -23,11 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from cobench.perception.cloud import CloudLike, PointCloud
-
-FloatArray = NDArray[np.float64]
+from cobench.perception.cloud import CloudLike, PointCloud, check_transform
 
 POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
 
@@ -91,25 +90,12 @@ def _get(message: Any, name: str) -> Any:
     return getattr(message, name)
 
 
-def _check_transform(camera_to_world: ArrayLike | None) -> FloatArray:
-    if camera_to_world is None:
-        return np.eye(4)
-    transform = np.asarray(camera_to_world, dtype=np.float64)
-    if transform.shape != (4, 4) or not np.all(np.isfinite(transform)):
-        raise ValueError(
-            f"camera_to_world must be a finite 4x4 matrix, got shape {transform.shape}"
-        )
-    if not np.allclose(transform[3], [0.0, 0.0, 0.0, 1.0]):
-        raise ValueError("camera_to_world must be a rigid transform (last row 0, 0, 0, 1)")
-    rotation = transform[:3, :3]
-    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6):
-        raise ValueError("camera_to_world's rotation part must be orthonormal")
-    return transform
-
-
 def stamp_seconds(message: Any) -> float:
-    """The message's ``header.stamp`` in seconds."""
+    """The message's ``header.stamp`` in seconds (ROS 2's ``sec``/``nanosec``, or ROS 1's
+    ``secs``/``nsecs`` in a rosbridge message from a ROS 1 system)."""
     stamp = _get(_get(message, "header"), "stamp")
+    if isinstance(stamp, dict) and "secs" in stamp:
+        return float(stamp["secs"]) + float(stamp["nsecs"]) * 1e-9
     return float(_get(stamp, "sec")) + float(_get(stamp, "nanosec")) * 1e-9
 
 
@@ -119,14 +105,15 @@ def pointcloud2_to_cloud(
     t: float | None = None,
     frame: str | None = None,
 ) -> PointCloud:
-    """A decoded ``PointCloud2`` as a world-frame ``PointCloud`` (``camera_to_world`` None:
-    the points are already in the world frame).
+    """A decoded ``PointCloud2`` (a message object, or its JSON form as a dict, ``data`` as
+    bytes, a list of ints or rosbridge's base64 text) as a world-frame ``PointCloud``
+    (``camera_to_world`` None: the points are already in the world frame).
 
     Needs float ``x``, ``y``, ``z`` fields and a packed ``rgb``/``rgba`` field (float32 or
     uint32, 0x00RRGGBB); NaN points are dropped. ``t`` defaults to the header's stamp, the
     frame to the header's ``frame_id``. ``ValueError`` names what is missing or inconsistent.
     """
-    transform = _check_transform(camera_to_world)
+    transform = check_transform(camera_to_world)
     fields = {str(_get(f, "name")): f for f in _get(message, "fields")}
     for name in ("x", "y", "z"):
         if name not in fields:
@@ -162,6 +149,8 @@ def pointcloud2_to_cloud(
             f"row_step {row_step}, width {width}"
         )
     data = _get(message, "data")
+    if isinstance(data, str):  # rosbridge's JSON writes uint8[] as base64 text
+        data = base64.b64decode(data, validate=True)
     raw = np.frombuffer(
         bytes(data) if not isinstance(data, bytes | bytearray) else data, dtype=np.uint8
     )
@@ -188,7 +177,7 @@ def cloud_to_pointcloud2(
 ) -> dict[str, Any]:
     """A cloud as a ``PointCloud2`` message (a dict the MCAP writer encodes): one row of
     x, y, z float32 and a packed float32 ``rgb``, the points moved by ``world_to_camera``."""
-    transform = _check_transform(world_to_camera)
+    transform = check_transform(world_to_camera, "world_to_camera")
     xyz = np.asarray(cloud.xyz, dtype=np.float64) @ transform[:3, :3].T + transform[:3, 3]
     rgb = np.asarray(cloud.rgb, dtype=np.uint32)
     packed = (rgb[:, 0] << 16) | (rgb[:, 1] << 8) | rgb[:, 2]
@@ -249,7 +238,7 @@ def read_pointclouds(
 ) -> Generator[PointCloud, None, None]:
     """The ``PointCloud2`` messages of an MCAP file (on ``topic``, or on every topic) as
     world-frame clouds, in log-time order. Times are the header stamps."""
-    transform = _check_transform(camera_to_world)
+    transform = check_transform(camera_to_world)
     reader_module = _module("mcap.reader")
     decoder_module = _module("mcap_ros2.decoder")
     with open(path, "rb") as stream:

@@ -1,12 +1,12 @@
 """``cobench node KIND ...``: one runtime component as its own process on a Zenoh bus.
 
 Kinds: ``taskmanager`` (the task tree manager, as ``cobench taskmanager``), ``social-force``
-(hand positions in, ``/social_force/<agent>`` out), ``hand-tracker`` (point clouds from an MCAP
-recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the rosbridge
-WebSocket gateway onto the bus), ``foxglove`` (the bus live in Foxglove), ``planner`` (hand
-samples and the task tree in, ``/planner/decision`` out), and a scenario's two halves, ``sim``
-(the workbench and the scripted human; the clock) and ``executive`` (the robot's executive,
-stepped by ``sim``): see ``cobench.scenarios.distributed``.
+(hand positions in, ``/social_force/<agent>`` out), ``hand-tracker`` (point clouds from a
+camera, a recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the
+rosbridge WebSocket gateway onto the bus), ``foxglove`` (the bus live in Foxglove),
+``planner`` (hand samples and the task tree in, ``/planner/decision`` out), and a scenario's
+two halves, ``sim`` (the workbench and the scripted human; the clock) and ``executive`` (the
+robot's executive, stepped by ``sim``): see ``cobench.scenarios.distributed``.
 
 Every node joins the bus the same way. ``--listen`` (repeatable) is where it accepts
 connections: by default an ephemeral loopback port, so that peers told about it (Zenoh's gossip)
@@ -24,13 +24,18 @@ it serves (the task manager: ``task tree manager:``).
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cobench.apps.cli import options
 from cobench.apps.cli.tasktree import add_authenticate_argument, run_manager
 from cobench.runtime.nodes.serve import DEFAULT_ENDPOINT, EPHEMERAL, BusOptions
 from cobench.scenarios.config import SCENARIOS, Policy
 from cobench.scenarios.node_kinds import EpisodeOptions, ExecutiveNodeOptions, SimNodeOptions
+
+if TYPE_CHECKING:
+    from cobench.perception.camera_source import CameraSpec
 
 _DESCRIPTION = (__doc__ or "").split("\n\n", 1)[-1].rstrip("\n")
 
@@ -98,22 +103,50 @@ def configure(
 
     tracker = kinds.add_parser(
         "hand-tracker",
-        help="point clouds in (MCAP recording or simulated Kinect), /hand/position out",
+        help="point clouds in (a camera, a recording or the simulated Kinect), /hand/position out",
         description="Tracks the gloved hand in every frame and publishes /hand/position. "
-        "--mcap plays a recording of sensor_msgs/PointCloud2 (in world coordinates) at its "
-        "own pace and exits 0 at its end (unless --loop); --sim renders the simulated "
-        "Kinect while a scripted human points at the blocks (MuJoCo, offscreen).",
+        "--camera names the source: realsense (an Intel RealSense; realsense:FILE plays a "
+        "recording of one), kinect (the original Kinect through libfreenect; kinect:DIR plays "
+        "a fakenect dump), ros:ws://HOST:PORT/TOPIC (a sensor_msgs/PointCloud2 topic through "
+        "a rosbridge server), mcap:FILE (recorded PointCloud2 messages) or sim (the simulated "
+        "Kinect while a scripted human points at the blocks; MuJoCo, offscreen). A RealSense "
+        "or a Kinect needs --calibration, the camera's pose on the table (cobench calibrate "
+        "camera); ROS and MCAP clouds are taken as in the world frame without one. A "
+        "recording plays at its own pace and exits 0 at its end (unless --loop).",
     )
     source = tracker.add_mutually_exclusive_group(required=True)
-    source.add_argument("--mcap", type=Path, help="an MCAP file of PointCloud2 messages")
-    source.add_argument("--sim", action="store_true", help="the simulated Kinect (MuJoCo)")
-    tracker.add_argument("--topic", help="--mcap: the cloud topic (default: the first one)")
-    tracker.add_argument("--loop", action="store_true", help="--mcap: play it again at the end")
-    tracker.add_argument("--script", type=Path, help="--sim: a human script (YAML or JSON)")
-    tracker.add_argument("--rate", type=float, default=30.0, help="--sim: frames per second")
-    tracker.add_argument("--seed", type=int, default=0, help="--sim: the workbench's seed")
+    source.add_argument(
+        "--camera",
+        type=_camera,
+        metavar="SOURCE",
+        help="realsense[:RECORDING] | kinect[:DUMP] | ros:ws://HOST:PORT/TOPIC | mcap:FILE | sim",
+    )
+    source.add_argument("--mcap", type=Path, help="as --camera mcap:FILE")
+    source.add_argument("--sim", action="store_true", help="as --camera sim")
     tracker.add_argument(
-        "--speed", type=float, default=1.0, help="times real time; 0: as fast as possible"
+        "--calibration",
+        type=Path,
+        metavar="FILE",
+        help="the camera's pose on the table (cobench calibrate camera --out FILE); required "
+        "for realsense and kinect",
+    )
+    tracker.add_argument(
+        "--intrinsics",
+        type=_intrinsics,
+        metavar="FX,FY,CX,CY",
+        help="kinect: its depth image's, in pixels (default: the Kinect's nominal 525,525,"
+        "319.5,239.5)",
+    )
+    tracker.add_argument("--topic", help="mcap: the cloud topic (default: the first one)")
+    tracker.add_argument("--loop", action="store_true", help="a recording: play it again")
+    tracker.add_argument("--script", type=Path, help="sim: a human script (YAML or JSON)")
+    tracker.add_argument("--rate", type=float, default=30.0, help="sim: frames per second")
+    tracker.add_argument("--seed", type=int, default=0, help="sim: the workbench's seed")
+    tracker.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="a recording or sim: times real time; 0: as fast as possible",
     )
     tracker.add_argument("--output", default="/hand/position", help="the hand topic")
     bus_arguments(tracker)
@@ -313,13 +346,50 @@ def run_social_force(args: argparse.Namespace) -> int:
     return social_force.run_social_force(options)
 
 
+def _camera(text: str) -> CameraSpec:
+    """``--camera``'s value; argparse's error (naming the forms) if it is none of them."""
+    from cobench.perception.camera_source import parse_camera
+
+    try:
+        return parse_camera(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def _intrinsics(text: str) -> tuple[float, float, float, float]:
+    """``--intrinsics FX,FY,CX,CY``: four positive numbers of pixels."""
+    try:
+        fx, fy, cx, cy = (float(part) for part in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected FX,FY,CX,CY (four numbers of pixels), got {text!r}"
+        ) from None
+    if not all(math.isfinite(v) and v > 0 for v in (fx, fy, cx, cy)):
+        raise argparse.ArgumentTypeError(f"FX,FY,CX,CY must be positive pixels, got {text!r}")
+    return fx, fy, cx, cy
+
+
+def hand_tracker_camera(args: argparse.Namespace) -> CameraSpec:
+    """The camera of ``hand-tracker``'s arguments (``--mcap FILE`` and ``--sim`` are
+    ``--camera mcap:FILE`` and ``--camera sim``)."""
+    from cobench.perception.camera_source import CameraSpec
+
+    if args.camera is not None:
+        camera: CameraSpec = args.camera
+        return camera
+    if args.mcap is not None:
+        return CameraSpec("mcap", path=args.mcap)
+    return CameraSpec("sim")
+
+
 def run_hand_tracker(args: argparse.Namespace) -> int:
     """``cobench node hand-tracker``."""
     from cobench.runtime.nodes.kinds import hand_tracker
 
     options = hand_tracker.HandTrackerOptions(
-        mcap=args.mcap,
-        sim=args.sim,
+        camera=hand_tracker_camera(args),
+        calibration=args.calibration,
+        intrinsics=args.intrinsics,
         topic=args.topic,
         loop=args.loop,
         script=args.script,

@@ -1,9 +1,13 @@
 """The hand tracker node as its own process: point clouds in, ``/hand/position`` out, one
 message a frame (:class:`~cobench.runtime.nodes.hand_tracker.HandTrackerNode`).
 
-The clouds come from an MCAP recording of ``sensor_msgs/PointCloud2`` (in world coordinates),
-played at its own pace (it ends with the recording unless looped), or from the simulated
-Kinect while a scripted human points at the blocks (MuJoCo, offscreen).
+The clouds come from a camera (``cobench.perception.camera_source``): a RealSense, a Kinect,
+a ROS 2 ``PointCloud2`` topic through rosbridge, or a recording (an MCAP file of
+``PointCloud2``, a RealSense recording, a fakenect dump), played at its own pace and ending
+with it unless looped; or from the simulated Kinect while a scripted human points at the
+blocks (MuJoCo, offscreen). A real camera's points are moved onto the table by its
+calibration file, and the tracker looks along the camera's line of sight from its position
+there.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from cobench.perception.camera_source import CameraSpec
 from cobench.runtime.nodes.serve import BusOptions, NodeHandle, serve
 from cobench.runtime.pacing import Pacer
 
@@ -22,26 +27,33 @@ if TYPE_CHECKING:
     from cobench.runtime.bus import Bus
     from cobench.runtime.nodes.hand_history import HandHistory
 
+Frames = tuple[Callable[[], bool], Callable[[], None]]
+"""One frame's work (False: the stream has ended), and what releases the camera."""
+
 
 @dataclass(frozen=True, slots=True)
 class HandTrackerOptions:
     """Where the clouds come from, how fast, and where the hand goes.
 
     Attributes:
-        mcap: an MCAP file of PointCloud2 messages (None: the simulated Kinect).
-        sim: the simulated Kinect (with ``mcap`` None).
+        camera: the source (``--camera``).
+        calibration: a real camera's pose on the table (``CameraPose`` YAML); required for a
+            RealSense or a Kinect, optional for ROS and MCAP clouds (without it they are taken
+            as in the world frame).
+        intrinsics: ``kinect``: its depth image's (fx, fy, cx, cy) in pixels (None: nominal).
         topic: ``mcap``: the cloud topic (None: the first one).
-        loop: ``mcap``: play it again at its end instead of ending.
+        loop: a recording: play it again at its end instead of ending.
         script: ``sim``: a human script (YAML or JSON; None: :data:`DEFAULT_SIM_SCRIPT`).
         rate: ``sim``: frames per second.
         seed: ``sim``: the workbench's seed.
-        speed: times real time; 0: as fast as possible.
+        speed: a recording or ``sim``: times real time; 0: as fast as possible.
         output: the hand topic.
         bus: where it joins the bus.
     """
 
-    mcap: Path | None
-    sim: bool
+    camera: CameraSpec
+    calibration: Path | None
+    intrinsics: tuple[float, float, float, float] | None
     topic: str | None
     loop: bool
     script: Path | None
@@ -68,18 +80,33 @@ turn and comes back, again and again."""
 
 
 def run_hand_tracker(options: HandTrackerOptions) -> int:
-    """The hand tracker node: until the recording ends (``mcap``), SIGINT or SIGTERM; the exit
-    code."""
+    """The hand tracker node: until a recording ends, SIGINT or SIGTERM; the exit code.
+
+    Refused before anything starts (exit 2, one line saying why): a camera whose SDK is
+    missing (naming the extra to install), a calibration file that does not parse or is
+    missing where needed, a recording that is not there."""
+    camera = options.camera
 
     def check() -> None:
+        from cobench.perception.camera_source import (
+            MissingExtraError,
+            camera_transform,
+            check_camera,
+        )
+
         if options.speed < 0:
             raise ValueError(f"--speed must be >= 0 (0: as fast as possible), got {options.speed}")
-        if options.mcap is not None and not options.mcap.is_file():
-            raise FileNotFoundError(f"no MCAP file at {options.mcap}")
-        if options.sim and not options.rate > 0:
+        if camera.kind == "sim" and not options.rate > 0:
             raise ValueError(f"--rate must be > 0 frames per second, got {options.rate}")
         if options.script is not None and not options.script.is_file():
             raise FileNotFoundError(f"no human script at {options.script}")
+        if options.intrinsics is not None and camera.kind != "kinect":
+            raise ValueError("--intrinsics is for --camera kinect (a RealSense reports its own)")
+        camera_transform(camera, options.calibration)
+        try:
+            check_camera(camera)
+        except MissingExtraError as error:
+            raise ValueError(str(error)) from None
 
     def start(bus: Bus, stop: threading.Event) -> NodeHandle:
         from cobench.runtime.nodes.hand_history import HandHistory, serve_hand_history
@@ -87,10 +114,14 @@ def run_hand_tracker(options: HandTrackerOptions) -> int:
         done = threading.Event()
         history = HandHistory()  # for a social force node that starts late
         serving = serve_hand_history(bus, history, options.output)
-        if options.mcap is not None:
-            frames = _play_mcap(options.mcap, options, bus, stop, history)
-        else:
-            frames = _play_sim(options, bus, stop, history)
+        try:
+            if camera.kind == "sim":
+                frames = _play_sim(options, bus, stop, history)
+            else:
+                frames = _play_camera(options, bus, stop, history)
+        except BaseException:
+            serving.close()
+            raise
         thread = threading.Thread(
             target=_run_frames, args=(frames, stop, done), name="hand-tracker", daemon=True
         )
@@ -103,45 +134,65 @@ def run_hand_tracker(options: HandTrackerOptions) -> int:
 
         return NodeHandle(close, done)
 
-    what = f"{options.mcap}" if options.mcap is not None else "the simulated Kinect"
-    return serve("hand-tracker", options.bus, start, f"{what} -> {options.output}", check)
+    return serve(
+        "hand-tracker", options.bus, start, f"{camera.describe()} -> {options.output}", check
+    )
 
 
-def _run_frames(frames: Callable[[], bool], stop: threading.Event, done: threading.Event) -> None:
+def _run_frames(frames: Frames, stop: threading.Event, done: threading.Event) -> None:
+    """Frames until the stream ends or the node stops; the camera is released here, by the
+    thread that reads it."""
+    frame, release = frames
     try:
-        while not stop.is_set() and frames():
+        while not stop.is_set() and frame():
             pass
     except Exception as error:  # reported, and the node ends (non-zero by the supervisor's eye)
         print(f"cobench node hand-tracker: {error}", file=sys.stderr, flush=True)
     finally:
-        done.set()
+        try:
+            release()
+        finally:
+            done.set()
 
 
-def _play_mcap(
-    path: Path,
-    options: HandTrackerOptions,
-    bus: Bus,
-    stop: threading.Event,
-    history: HandHistory,
-) -> Callable[[], bool]:
-    from cobench.perception import HandTracker
-    from cobench.perception.mcap_source import McapCloudSource
+def _play_camera(
+    options: HandTrackerOptions, bus: Bus, stop: threading.Event, history: HandHistory
+) -> Frames:
+    """A camera or a recording: each cloud tracked as it comes, a recording paced by its
+    clouds' times (a live camera paces itself) and played again with ``loop``."""
+    from cobench.perception import HandTracker, TrackerParams
+    from cobench.perception.camera_source import camera_transform, open_camera
     from cobench.runtime.nodes.hand_tracker import HandTrackerNode
+    from cobench.scene.camera import CameraIntrinsics
 
-    node = HandTrackerNode(bus, HandTracker(), topic=options.output, history=history)
+    camera = options.camera
+    transform = camera_transform(camera, options.calibration)
+    viewpoint = None
+    if transform is not None:  # the camera's position on the table
+        x, y, z = (float(v) for v in transform[:3, 3])
+        viewpoint = (x, y, z)
+    params = TrackerParams(viewpoint=viewpoint)
+    intrinsics = None
+    if options.intrinsics is not None:
+        intrinsics = CameraIntrinsics(640, 480, *options.intrinsics)
+
+    def open_source() -> Any:
+        return open_camera(camera, transform, topic=options.topic, intrinsics=intrinsics)
+
+    node = HandTrackerNode(bus, HandTracker(params), topic=options.output, history=history)
     pace = Pacer(options.speed, stop)
-    source = McapCloudSource(path, options.topic)
+    source = open_source()
 
     def frame() -> bool:
         nonlocal source
         cloud = source()
         if cloud is None:
-            source.close()
-            if not options.loop:
-                print(f"end of {path}: {node.published} hand messages", flush=True)
+            if not (options.loop and camera.recording):
+                print(f"end of {camera.describe()}: {node.published} hand messages", flush=True)
                 return False
-            source = McapCloudSource(path, options.topic)
-            node.tracker = HandTracker()
+            source.close()
+            source = open_source()
+            node.tracker = HandTracker(params)
             pace.reset()
             return True
         pace.wait_for(float(cloud.t))
@@ -149,12 +200,12 @@ def _play_mcap(
             node.on_cloud(cloud)
         return True
 
-    return frame
+    return frame, lambda: source.close()
 
 
 def _play_sim(
     options: HandTrackerOptions, bus: Bus, stop: threading.Event, history: HandHistory
-) -> Callable[[], bool]:
+) -> Frames:
     import numpy as np
 
     from cobench.perception import HandTracker, TrackerParams
@@ -187,4 +238,4 @@ def _play_sim(
             node.on_cloud(camera.capture())
         return True
 
-    return frame
+    return frame, bench.close
