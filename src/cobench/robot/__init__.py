@@ -1,8 +1,9 @@
 """The robot arm: youBot numbers, kinematics, the controller boundary and its checks.
 
 Pure numpy: the arm's description (``youbot``), its kinematics, the ``ArmController``
-boundary every arm implements with command validation (``controller``, ``command_state``) and
-the conformance check users run on their own controller. The arm's MuJoCo model and IK are
+boundary every arm implements with command validation (``controller``, ``command_state``),
+the conformance check users run on their own controller, and the emergency stop every arm
+obeys (``estop``). The arm's MuJoCo model and IK are
 adapters: ``cobench.sim.mjcf`` and ``cobench.sim.ik``.
 """
 
@@ -19,6 +20,15 @@ from cobench.robot.controller import (
     validate_gripper_command,
     validate_joint_command,
 )
+from cobench.robot.estop import (
+    ArmHold,
+    EStopLatch,
+    EStopParams,
+    EStopState,
+    EStopTransition,
+    StopReport,
+    stop_all,
+)
 from cobench.robot.kinematics import (
     end_effector_position,
     forward,
@@ -32,20 +42,27 @@ from cobench.robot.youbot import YOUBOT_ARM, ArmSpec, JointSpec
 __all__ = [
     "YOUBOT_ARM",
     "ArmController",
+    "ArmHold",
     "ArmSpec",
     "ConformanceError",
     "ConformanceLimits",
+    "EStopLatch",
+    "EStopParams",
+    "EStopState",
+    "EStopTransition",
     "FakeArmController",
     "GripperCommand",
     "JointCommand",
     "JointSpec",
     "StopCommand",
+    "StopReport",
     "check_controller",
     "end_effector_position",
     "forward",
     "link_poses",
     "max_joint_speed_duration",
     "rpy_matrix",
+    "stop_all",
     "tcp_pose",
     "tcp_position",
     "validate_gripper_command",

@@ -10,6 +10,12 @@ The robot's hand samples come from a :mod:`~cobench.scenarios.hand_sensing` sens
 config's ``hand`` says: the hand tracker on the virtual Kinect's rendered point clouds (its
 real misses, errors and latency), or the fast stand-in whose error, latency and misses are
 fitted from the tracker's measurements.
+
+The arms obey the episode's emergency stop (:attr:`Episode.estop`) before anything else: at
+the first physics step after it engages every arm is stopped, and until a person releases
+it every arm keeps that hold whatever it is commanded (by this process's executive or by one
+in another process), while the executive is told (``Senses.emergency_stop``) and decides
+nothing. An episode whose stop never engages is the same as without one.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from cobench.robot.estop import ArmHold, EStopLatch, HoldChange
 from cobench.runtime.bus import Bus, InProcessBus
 from cobench.runtime.clock import stamp_seconds
 from cobench.runtime.executive import (
@@ -121,6 +128,8 @@ class Episode:
         request_ids: the ids of the agents' task tree requests when the manager is another
             process (random by default; a resumable simulator's come from its journal).
         manager: the public key of that manager: only its signed answers are taken.
+        estop: the emergency stop the arms obey (a fresh, released one by default; a
+            real-time run's is engaged from the bus, the pages and signals).
 
     With ``database=None`` the episode starts no task tree manager: one must serve on
     ``bus`` already (``cobench node taskmanager``), with a fresh tree.
@@ -136,7 +145,10 @@ class Episode:
         robot: RobotFactory | None = None,
         request_ids: Callable[[], str] | None = None,
         manager: ServerVerifier | None = None,
+        estop: EStopLatch | None = None,
     ) -> None:
+        self.estop = EStopLatch() if estop is None else estop
+        """The emergency stop the arms obey (see the module doc)."""
         if not isinstance(human, Human) and human not in ("scripted", "remote"):
             raise ValueError(
                 f"human must be 'scripted', 'remote' or a Human (an object with a name and "
@@ -168,6 +180,8 @@ class Episode:
         for block, dx, dy in config.variation.block_shifts:
             bench.move_block(block, bench.block_position(block)[:2] + np.array([dx, dy]))
         bench.step(0.05)
+        self.hold = ArmHold(self.estop, {arm: bench.arm(arm) for arm in layout.ARM_NAMES})
+        """The arms obeying :attr:`estop`, applied before every physics step."""
         self.definition = load_task_definition(TASK)
         self.bus: Bus = InProcessBus() if bus is None else bus
         self._owns_bus = bus is None
@@ -388,6 +402,8 @@ class Episode:
         if self.finished:
             return False
         bench = self.bench
+        for change in self.hold.apply():
+            self._stop_event(change)
         bench.step(TICK)
         t = stamp_seconds(bench.time)  # as every node on a bus sees it (runtime.clock)
         if self.on_tick is not None:
@@ -409,6 +425,7 @@ class Episode:
                 hand_speed=self._hand_speed,
                 arms=readings,
                 told=told,
+                emergency_stop=self.hold.holding,
             )
             ticked = self.robot.tick(senses)
             if self.on_robot_events is not None and ticked:
@@ -436,6 +453,21 @@ class Episode:
                 )
                 return False
         return not self.finished
+
+    def _stop_event(self, change: HoldChange) -> None:
+        """An ``estop`` event: the arms ``stopped`` (what engaged the stop, which arms took
+        it, which raised) or ``released`` (by whom), at the time the physics step starts."""
+        extra: dict[str, Any]
+        if change.report is not None:
+            extra = {"source": change.source, "arms": list(change.report.stopped)}
+            if change.report.failed:
+                extra["failed"] = dict(change.report.failed)
+        else:
+            extra = {"by": change.by}
+        t = stamp_seconds(self.bench.time)
+        self.events.append(
+            {"t": round(t, 4), "agent": "estop", "type": change.kind, "node": None, **extra}
+        )
 
     def _sample_hand(self, t: float) -> None:
         """Take the hand samples the sensor delivers at ``t`` (stamped when the camera saw

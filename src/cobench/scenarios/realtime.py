@@ -18,6 +18,16 @@ It listens on ``/hand/command`` (PointStamped) when the human is ``remote``: the
 drag moves the hand. The task tree manager serves ``/task_tree/adjust`` on the same bus,
 and publishes ``/task_tree/state`` and ``/task_tree/events`` itself.
 
+It owns the arms, so it owns their emergency stop (docs/safety.md,
+:mod:`cobench.runtime.executive.emergency`): ``/emergency_stop`` engages it,
+``/emergency_stop/release`` releases it by a person's name, ``/emergency_stop/state`` says
+where it is, and :meth:`RealTimeEpisode.engage` / :meth:`RealTimeEpisode.release` do the same
+from this process (``cobench demo`` engages it on ``SIGUSR1``). The executive's heartbeat
+(``/executive/heartbeat``, 10 Hz) goes out after its ticks while the episode plays, and is
+watched: a loop that stalls for the latch's timeout (0.5 s) engages the stop, which then
+holds until a person releases it. Once the episode has ended the heartbeat is no longer
+watched.
+
 Publishing never waits for a subscriber: the bus callbacks of the web gateway only enqueue.
 With ``record``, every topic also goes to an MCAP file (``McapRecorder``; the visual streams
 may be dropped from if the writer falls behind, nothing else is), and each decision comes with
@@ -34,8 +44,10 @@ from pathlib import Path
 from typing import Any
 
 from cobench.planning import Mode
+from cobench.robot.estop import EStopLatch, EStopTransition
 from cobench.runtime.bus import Bus, Subscription
 from cobench.runtime.codec import MessageError, decode
+from cobench.runtime.executive.emergency import EmergencyStopNode, HeartbeatPublisher
 from cobench.runtime.nodes.messages import HAND_TOPIC
 from cobench.runtime.pacing import Pacer
 from cobench.runtime.recording import McapRecorder
@@ -177,8 +189,10 @@ class RealTimeEpisode:
         self.recorder: McapRecorder | None = None
         if record is not None:  # before the episode, so the manager's first state is kept
             self.recorder = self._recorder(record, config)
+        self.estop = EStopLatch()
+        """The emergency stop the episode's arms obey."""
         try:
-            self.episode = Episode(config, database, bus=bus, human=options.human)
+            self.episode = Episode(config, database, bus=bus, human=options.human, estop=self.estop)
         except BaseException:
             if self.recorder is not None:
                 self.recorder.close()
@@ -190,6 +204,8 @@ class RealTimeEpisode:
             kinect=options.kinect,
             observations=record is not None,
         )
+        self.estop_node = EmergencyStopNode(bus, self.estop, owner="demo")
+        self.heartbeat = HeartbeatPublisher(bus)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._subscriptions: list[Subscription] = []
@@ -217,7 +233,8 @@ class RealTimeEpisode:
     # -- lifecycle ----------------------------------------------------------------------
 
     def start(self) -> RealTimeEpisode:
-        """Start stepping (in a thread) and listening for hand commands."""
+        """Start stepping (in a thread) and listening for hand commands and the stop."""
+        self.estop_node.start()
         if self.options.human == "remote":
             self._subscriptions.append(self.bus.subscribe(HAND_COMMAND_TOPIC, self._on_hand))
         self._thread = threading.Thread(target=self._loop, name="cobench-realtime", daemon=True)
@@ -230,6 +247,7 @@ class RealTimeEpisode:
         if self._thread is not None:
             self._thread.join(timeout=10)
             self._thread = None
+        self.estop_node.close()
         for subscription in self._subscriptions:
             subscription.close()
         self._subscriptions = []
@@ -248,6 +266,15 @@ class RealTimeEpisode:
         self.stop()
 
     # -- input --------------------------------------------------------------------------
+
+    def engage(self, source: str) -> EStopTransition:
+        """Engage the emergency stop from ``source`` (``signal``, ``key``, ...): the arms stop
+        at the next physics step."""
+        return self.estop_node.engage(source)
+
+    def release(self, by: str) -> EStopTransition:
+        """Release the emergency stop by the person ``by``; ``ValueError`` without one."""
+        return self.estop_node.release(by)
 
     def _on_hand(self, payload: bytes) -> None:
         try:
@@ -270,9 +297,10 @@ class RealTimeEpisode:
                     return
             result = self.episode.run(
                 stop=self._stop,
-                after_step=lambda going: self.publisher.publish(),
+                after_step=self._after_step,
                 pace=Pacer(self.options.speed, self._stop).wait_for,
             )
+            self.estop.unwatch()  # the executive is done: its silence is no longer a fault
             if self.on_result is not None:
                 self.on_result(result)
             while not self._stop.is_set():
@@ -281,6 +309,12 @@ class RealTimeEpisode:
         except BaseException as error:  # report it; the web page shows the last state
             log.exception("the real-time episode stopped")
             self.error = error
+
+    def _after_step(self, going: bool) -> None:
+        self.publisher.publish()
+        episode = self.episode
+        if going and episode.bench.time >= episode.spec.robot_start:
+            self.heartbeat.beat()  # after the robot's ticks: its first, slow one, is behind
 
     def workbench_state(self) -> dict[str, Any]:
         """What the live workbench page draws, now."""

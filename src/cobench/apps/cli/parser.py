@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     from cobench.apps.cli.calibrate import add_parser as add_calibrate
 
     add_calibrate(commands)
+    from cobench.apps.cli.estop import add_parser as add_estop
+
+    add_estop(commands)
     return parser
 
 

@@ -8,6 +8,10 @@ training service on a bench of its own, the
 rosbridge v2 gateway (``ws://127.0.0.1:9090/``) and the pages (``http://127.0.0.1:8080/``).
 With ``task`` set it runs the tablet alone: the manager for that task, the gateway and the
 pages, no simulation (a study with real arms, or a task of your own).
+
+The simulated demo owns the arms and so their emergency stop (docs/safety.md): the pages'
+EMERGENCY STOP button, ``/emergency_stop`` on its bus and ``SIGUSR1`` to the process engage
+it; a person releases it by name from a page.
 """
 
 from __future__ import annotations
@@ -154,6 +158,7 @@ class DemoServer:
         self.training: Any = None
         self.session: Any = None
         """The participant's session, when a study's participant is the hand."""
+        self._restore_signal: Any = None
 
     @property
     def url(self) -> str:
@@ -234,6 +239,10 @@ class DemoServer:
                 options.realtime, self.bus, database, record=record, gate=gate, on_result=on_result
             )
             self.realtime.start()
+            from cobench.runtime.executive.emergency import install_stop_signal
+
+            realtime = self.realtime
+            self._restore_signal = install_stop_signal(lambda: realtime.engage("signal"))
             mode = options.realtime.mode
             scenario, human = options.realtime.scenario, options.realtime.human
         settings = AppSettings(
@@ -285,6 +294,8 @@ class DemoServer:
         """Stop everything that was started, in reverse order; a step that fails is logged
         and the others still run."""
         steps: list[tuple[str, Any]] = [("the UI server", self._stop_ui)]
+        if self._restore_signal is not None:
+            steps.append(("the SIGUSR1 handler", self._restore_signal))
         for what, part, action in (
             ("the real-time episode", self.realtime, "stop"),
             ("the task tree manager", self.manager, "stop"),
@@ -305,7 +316,7 @@ class DemoServer:
         if self.session is not None:
             self.session.finish()  # the recording kept with consent, removed without
         self.realtime = self.manager = self._store = self.training = self.rosbridge = None
-        self.foxglove = None
+        self.foxglove = self._restore_signal = None
         self._parts = []
 
     def _stop_ui(self) -> None:

@@ -1,11 +1,13 @@
 """The cooperative executive: one robot agent's planner decisions carried out on its arms and
 the task tree, under a speed-and-separation monitor (paper §III-B).
 
-Modules: ``executive`` (the :class:`CooperativeExecutive`), ``guards`` (the separation and
-stale-stream guards below the planner), ``ports`` (its boundary: the task tree it needs, the
-view an episode has of it, events), ``senses`` (a tick's inputs), ``params`` (its rates and
-guards), ``jobs`` (what an arm is doing), ``approach`` (an instructor's approach to a
-demonstration) and ``plans`` (which arm runs each skill node).
+Modules: ``executive`` (the :class:`CooperativeExecutive`), ``guards`` (the separation,
+stale-stream and emergency stop guards below the planner), ``emergency`` (the emergency stop
+on the bus: its topics, the arm owner's node, the executive's heartbeat), ``ports`` (its
+boundary: the task tree it needs, the view an episode has of it, events), ``senses`` (a
+tick's inputs), ``params`` (its rates and guards), ``jobs`` (what an arm is doing),
+``approach`` (an instructor's approach to a demonstration) and ``plans`` (which arm runs each
+skill node).
 """
 
 from cobench.runtime.executive.executive import CooperativeExecutive

@@ -8,7 +8,7 @@ confirms each finished skill's goal by the world predicates before completing it
 instructor mode plays staged demonstrations round after round until the trigger fires.
 
 The guards below the planner (:mod:`cobench.runtime.executive.guards`: speed and separation,
-a stale hand stream) override it, arm by arm.
+a stale hand stream, the emergency stop) override it, arm by arm.
 
 The executive has no clock and no simulator: time and senses come in with each tick, the
 arms are ``ArmController``s, the task tree anything with the ``TaskTree`` methods (the local
@@ -177,8 +177,12 @@ class CooperativeExecutive:
         self._guards.watch_separation(senses, self._jobs)
         if self.params.pause_when_stale and self.planner.mode is Mode.PEER:
             self._guards.watch_stream(senses, self.executing)
+        self._guards.watch_emergency(senses, self.executing)
+        if self._guards.emergency:
+            self._apply_holds(t)  # paused before they could set off for a next keyframe
         self._advance(t)
-        if not self._guards.stale and t >= self._next_decision:
+        guarded = self._guards.stale or self._guards.emergency
+        if not guarded and t >= self._next_decision:
             self._next_decision = t + self.params.decision_period
             self._decide(senses)
         self._apply_holds(t)

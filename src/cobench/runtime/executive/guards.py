@@ -1,10 +1,12 @@
-"""The two guards below the planner, which override it arm by arm.
+"""The guards below the planner, which override it arm by arm.
 
 - A speed-and-separation monitor per arm stops the arm when the hand is closer than the
   protective distance for the current speeds (:mod:`cobench.planning.separation`); an arm
   going back to rest also waits while the hand is within the retreat clearance.
 - A stale hand stream (no sample for ``stale_after``) pauses a peer robot, whose decisions
   are only as good as the hand's force.
+- The emergency stop (``Senses.emergency_stop``) holds every arm, and the robot decides
+  nothing, until a person releases it; the arms then go on as after a protective stop.
 
 Each guard puts a hold on an arm while it objects and lifts it when it no longer does; the
 executive pauses an arm's execution while any hold is on it.
@@ -23,8 +25,9 @@ from cobench.runtime.executive.senses import Senses
 
 
 class Guards:
-    """The holds on each of ``arms``, kept by the separation and stale-stream guards, which
-    ``report`` what they see (a protective stop and resume, a stale and a fresh stream)."""
+    """The holds on each of ``arms``, kept by the separation, stale-stream and emergency stop
+    guards, which ``report`` what they see (a protective stop and resume, a stale and a fresh
+    stream, an emergency stop and its release)."""
 
     def __init__(self, arms: Iterable[str], params: ExecutiveParams, report: Report) -> None:
         self.params = params
@@ -34,6 +37,8 @@ class Guards:
         self._stopped: set[str] = set()
         self.stale = False
         """Whether the hand stream is stale (the robot makes no decisions meanwhile)."""
+        self.emergency = False
+        """Whether the emergency stop holds (the robot makes no decisions meanwhile)."""
 
     def holding(self, arm: str) -> bool:
         """Whether a guard holds ``arm`` still."""
@@ -89,3 +94,16 @@ class Guards:
         self.stale = stale
         for holds in self._holds.values():
             (holds.add if stale else holds.discard)("stale")
+
+    def watch_emergency(self, senses: Senses, executing: str | None) -> None:
+        """The emergency stop: every arm held (hold ``emergency_stop``) while
+        ``senses.emergency_stop``, reported when it engages and when it is released, with
+        the skill node ``executing``."""
+        engaged = bool(senses.emergency_stop)
+        if engaged and not self.emergency:
+            self._report("emergency_stop", executing)
+        elif self.emergency and not engaged:
+            self._report("emergency_release", executing)
+        self.emergency = engaged
+        for holds in self._holds.values():
+            (holds.add if engaged else holds.discard)("emergency_stop")

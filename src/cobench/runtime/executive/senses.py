@@ -1,5 +1,5 @@
-"""What the executive senses each tick: the social force, the hand stream's age and speed, and
-per arm the hand's distance and the arm's speed.
+"""What the executive senses each tick: the social force, the hand stream's age and speed, per
+arm the hand's distance and the arm's speed, and whether the emergency stop holds.
 
 The executive has no sensors and no clock of its own: whoever runs it (the episode, the
 executive node) measures these and hands them over with every tick.
@@ -37,6 +37,9 @@ class Senses:
         told: skill node id -> force, given to the planner instead of ``force`` (a baseline
             told the person's intent, or making its own cue; see
             :attr:`cobench.planning.Observation.told`); ``None``: the planner reads ``force``.
+        emergency_stop: whether the emergency stop holds the arms
+            (:class:`cobench.robot.estop.EStopLatch`, applied by whoever owns them): every arm
+            is held and nothing is decided until it is released.
     """
 
     t: float
@@ -45,6 +48,7 @@ class Senses:
     hand_speed: float = 0.0
     arms: Mapping[str, ArmReading] = field(default_factory=dict)
     told: Mapping[str, float] | None = None
+    emergency_stop: bool = False
 
 
 def zero_force(points: np.ndarray) -> np.ndarray:

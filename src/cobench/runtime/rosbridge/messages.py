@@ -5,6 +5,8 @@ JSON objects. This module says which bus topics are bridged, with which ROS type
 delivery policy (docs/web.md), and converts between the two:
 
 - ``std_msgs/String``: ``{"data": <the bus payload as text>}``, both ways;
+- ``std_msgs/Bool``: exactly ``{"data": true}`` or ``{"data": false}``, both ways, the bus
+  payload being the same JSON (the emergency stop's ``/emergency_stop``);
 - ``geometry_msgs/PointStamped``: ``{"header": {"stamp": {"sec", "nanosec"}, "frame_id"},
   "point": {"x", "y", "z"}}``; extra bus fields (``confidence``, ``stale``) are left out, and a
   client's message must have exactly these fields, with finite coordinates;
@@ -40,6 +42,9 @@ from cobench.runtime.recording.topics import (
 
 STRING = "std_msgs/String"
 """A text message: ``{"data": str}``."""
+
+BOOL = "std_msgs/Bool"
+"""A truth value: ``{"data": bool}``."""
 
 POINT_STAMPED = "geometry_msgs/PointStamped"
 """A point with a header: ``{"header": {"stamp", "frame_id"}, "point": {"x", "y", "z"}}``."""
@@ -95,6 +100,31 @@ def _string_from_ros(msg: object) -> bytes:
             f'not a std_msgs/String ({error}); expected {{"data": "<text>"}}'
         ) from None
     return message.data.encode("utf-8")
+
+
+class _Bool(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    data: bool
+
+
+_BOOL_SHAPE = '{"data": true} or {"data": false}'
+
+
+def _bool_to_ros(payload: bytes) -> dict[str, Any]:
+    try:
+        message = msgspec.json.decode(payload, type=_Bool)
+    except (msgspec.ValidationError, msgspec.DecodeError) as error:
+        raise MessageError(
+            f"bus payload is not a std_msgs/Bool ({error}); expected {_BOOL_SHAPE}"
+        ) from None
+    return {"data": message.data}
+
+
+def _bool_from_ros(msg: object) -> bytes:
+    try:
+        message = msgspec.convert(msg, _Bool, strict=True)
+    except msgspec.ValidationError as error:
+        raise MessageError(f"not a std_msgs/Bool ({error}); expected {_BOOL_SHAPE}") from None
+    return _encoder.encode(message)
 
 
 def _point_stamped_to_ros(payload: bytes) -> dict[str, Any]:
@@ -177,6 +207,7 @@ class _Converter:
 CONVERTERS: dict[str, _Converter] = {
     STRING: _Converter(_string_to_ros, _string_from_ros),
     POINT_STAMPED: _Converter(_point_stamped_to_ros, _point_stamped_from_ros),
+    BOOL: _Converter(_bool_to_ros, _bool_from_ros),
     **{name: _Converter(_typed_to_ros, _subscribe_only) for name in TYPED},
     POINT_CLOUD2: _Converter(_point_cloud2_to_ros, _subscribe_only),
 }
@@ -277,9 +308,15 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/planner/status", STRING, reliable=True),
     TopicSpec("/workbench/state", STRING),
     TopicSpec("/scenario/events", STRING, reliable=True),
+    TopicSpec("/emergency_stop/state", STRING, reliable=True, latched=True),
     TopicSpec("/kinect/points", STRING, also=(POINT_CLOUD2,)),
 )
 """The topics bridged from the bus to clients (docs/web.md)."""
 
-CLIENT_TOPICS: tuple[TopicSpec, ...] = (TopicSpec("/hand/command", POINT_STAMPED),)
-"""The topics clients may publish to: the virtual hand, dragged in the browser."""
+CLIENT_TOPICS: tuple[TopicSpec, ...] = (
+    TopicSpec("/hand/command", POINT_STAMPED),
+    TopicSpec("/emergency_stop", BOOL),
+    TopicSpec("/emergency_stop/release", STRING),
+)
+"""The topics clients may publish to: the virtual hand, dragged in the browser, and the
+emergency stop, engaged and released (by a person's name) from the pages."""

@@ -1,6 +1,16 @@
 """The simulator node (``cobench node sim``): the workbench, the simulated person and the
 episode's bookkeeping; the clock of a distributed run. It plays the one episode loop
-(:meth:`~cobench.scenarios.episode.Episode.run`), publishing ``/clock`` and the hand."""
+(:meth:`~cobench.scenarios.episode.Episode.run`), publishing ``/clock`` and the hand.
+
+It steps the arms, so it owns their emergency stop (docs/safety.md): ``/emergency_stop`` (and
+``SIGUSR1`` to the node) engages it, ``/emergency_stop/release`` releases it by a person's
+name, ``/emergency_stop/state`` says where it is. While it is engaged the episode holds
+every arm where it stopped whatever command states the executive sends back, and the
+executive node, which mirrors the state, holds its executions too. It does not watch the
+executive's heartbeat: in lockstep the simulator steps nothing until the executive answers
+the tick, so a lost executive stops the world already, and one restarted under ``cobench
+launch`` goes on with the episode. A stop is not journaled: an episode resumed from the
+journal replays without it."""
 
 from __future__ import annotations
 
@@ -16,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from cobench.robot.estop import EStopLatch, EStopTransition
 from cobench.runtime.bus import Bus, ServiceUnavailableError
 from cobench.runtime.clock import CLOCK_TOPIC, clock_message
 from cobench.runtime.codec import MessageError, decode, encode
@@ -27,6 +38,7 @@ from cobench.runtime.distributed import (
     manager_version,
     status_service,
 )
+from cobench.runtime.executive.emergency import EmergencyStopNode, install_stop_signal
 from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.nodes.hand_history import HandHistory, serve_hand_history
 from cobench.runtime.nodes.messages import (
@@ -90,10 +102,21 @@ class SimRun:
         self.result: ScenarioResult | None = None
         self.error: str | None = None
         self._stop = threading.Event()
+        self.estop = EStopLatch()
+        """The emergency stop the simulated arms obey."""
+        self.estop_node = EmergencyStopNode(bus, self.estop, owner="sim", watch_heartbeat=False)
 
     def stop(self) -> None:
         """End the episode at the next tick."""
         self._stop.set()
+
+    def engage(self, source: str) -> EStopTransition:
+        """Engage the emergency stop from ``source``: the arms stop at the next tick."""
+        return self.estop_node.engage(source)
+
+    def release(self, by: str) -> EStopTransition:
+        """Release the emergency stop by the person ``by``; ``ValueError`` without one."""
+        return self.estop_node.release(by)
 
     def wait_for_nodes(self, *, resumed: bool = False) -> None:
         """Until the manager (with a fresh tree), the executive (running this episode) and,
@@ -176,6 +199,7 @@ class SimRun:
         journal = None
         if self.journal is not None:
             journal = JournalBus(self.bus, self.journal, summary(self.config))
+        self.estop_node.start()  # on the bus itself: a stop is no answer to journal
         try:
             result = self._play(journal)
             if keep is not None:
@@ -184,6 +208,7 @@ class SimRun:
                 journal.end()
             return result
         finally:
+            self.estop_node.close()
             if journal is not None:
                 journal.close()
 
@@ -222,6 +247,7 @@ class SimRun:
             robot=robot,
             request_ids=None if journal is None else journal.request_ids(),
             manager=self.manager,
+            estop=self.estop,
         )
         replaying = resumed
         history = HandHistory()  # a replay fills it again: it is the dead simulator's
@@ -284,6 +310,7 @@ def run_sim_node(options: SimNodeOptions) -> int:
             manager=options.bus.manager(),
         )
         holder["run"] = run
+        restore = install_stop_signal(lambda: run.engage("signal"))
         done = threading.Event()
 
         def keep(result: ScenarioResult) -> None:
@@ -307,6 +334,7 @@ def run_sim_node(options: SimNodeOptions) -> int:
         def close() -> None:
             run.stop()
             thread.join(timeout=30.0)
+            restore()
 
         return NodeHandle(close, done)
 

@@ -1,8 +1,12 @@
 // The task tree tablet (paper Figs. 4-6): each node's owner and status, the skill the robot
 // intends (red outline) and finished skills (green), preconditions, and claim / release
-// buttons for the person holding the tablet. Every name and id is set as text.
+// buttons for the person holding the tablet, and the emergency stop. Every name and id is
+// set as text.
 
 import { el, parseData, start } from "./common.js";
+import { mountEmergencyStop } from "./estop.js";
+
+const estop = mountEmergencyStop();
 
 const AGENT_KEY = "cobench.agent";
 const ADJUST = "/task_tree/adjust";
@@ -150,6 +154,7 @@ async function adjust(op, node) {
 }
 
 const { ros } = await start();
+estop.attach(ros);
 
 // A reconnection may reach a demo started afresh, whose versions begin again at 0: forget
 // the old tree and take the latched snapshot the gateway sends.

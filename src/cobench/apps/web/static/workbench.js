@@ -1,9 +1,13 @@
 // The live workbench (paper Fig. 2), top-down: the table, blocks, both arms, the hand marker
 // (red square) and the social force as a particle field whose blue channel is the force,
 // with the ellipse's outline; beside it the planner's decision, its candidate scores and the
-// scenario's events. Dragging on the view (mouse or touch) publishes the virtual hand.
+// scenario's events. Dragging on the view (mouse or touch) publishes the virtual hand. The
+// emergency stop's strip sits above it all.
 
 import { el, getJSON, parseData, start } from "./common.js";
+import { mountEmergencyStop } from "./estop.js";
+
+const estop = mountEmergencyStop();
 
 const HAND_TOPIC = "/hand/command";
 const HAND_TYPE = "geometry_msgs/PointStamped";
@@ -481,6 +485,7 @@ setInterval(tick, 250);
 
 const started = await start();
 ros = started.ros;
+estop.attach(ros);
 if (started.config.human === "remote") {
   ros.advertise(HAND_TOPIC, HAND_TYPE);
   enableDragging();
