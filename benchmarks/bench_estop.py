@@ -11,7 +11,19 @@ owner has let go. The baseline, in the same run and the same Zenoh setup: the on
 delivery of the same payload from the publishing session to a subscriber on the owner's.
 The stop's time is that delivery plus at most one control period of the owner's loop.
 
-Fails (exit 1) if the p99 is 50 ms or more, or a trial's arms never stopped.
+The two rows over ROS: the simulated ROS arms of ``cobench node sim-arm --ros`` (stepped
+in real time, behind the project's rosbridge gateway), set moving by ``RosArmController``\\ s
+over roslibpy, and stopped
+
+- by the driver's own stop: ``{"data": true}`` published on its ``/emergency_stop`` by a
+  rosbridge client, timed until both arms' command states hold (the driver applies it at its
+  next 10 ms step); its baseline is the same message's delivery from the client to the
+  driver's bus, in the same run;
+- by the executive's side: its latch engaged in this process, whose listener calls
+  ``stop_all`` on the ``RosArmController``\\ s (an empty trajectory and the fingers held),
+  timed until the driver holds both arms.
+
+Fails (exit 1) if a row's p99 is 50 ms or more, or a trial's arms never stopped.
 
 Run: ``make bench`` or ``.venv/bin/python benchmarks/bench_estop.py``.
 """
@@ -205,6 +217,86 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{probe.getsockname()[1]}"
 
 
+def ros_rows() -> bool:
+    """The two rows over ROS (see the module doc); whether both meet the target."""
+    import roslibpy  # type: ignore[import-untyped]
+
+    from cobench.hardware import shipped_profile
+    from cobench.hardware.ros_arm import RosArmController
+    from cobench.robot.estop import stop_all
+    from cobench.runtime.ros_arms.node import SimArmOptions, SimulatedRosArms
+
+    logging.getLogger("cobench.runtime.ros_arms.bridge").setLevel(logging.ERROR)
+    profile = shipped_profile("youbot-sim")
+    driver = SimulatedRosArms(SimArmOptions(port=0)).start()
+    client = roslibpy.Ros(host="127.0.0.1", port=driver.server.port)
+    client.run(timeout=10)
+    controllers = {
+        name: RosArmController(driver.url, f"/{name}", profile) for name in layout.ARM_NAMES
+    }
+    sim_arms = {name: driver.bench.arm(name) for name in layout.ARM_NAMES}
+    stop_topic = roslibpy.Topic(client, STOP_TOPIC, "std_msgs/msg/Bool")
+    release_topic = roslibpy.Topic(client, RELEASE_TOPIC, "std_msgs/msg/String")
+    stop_topic.advertise()
+    release_topic.advertise()
+    arrived: list[float] = []
+    sent: list[float] = []
+    driver.bus.subscribe(STOP_TOPIC, lambda payload: arrived.append(time.perf_counter()))
+
+    def set_moving(trial: int) -> None:
+        rest = np.asarray(layout.REST_POSE, dtype=np.float64)
+        target = rest + (0.4 if trial % 2 == 0 else 0.1) * np.array([0.5, 1.0, -1.0, 1.0, 0.5])
+        for controller in controllers.values():
+            controller.command_joints(target, 5.0)
+        _wait(lambda: all(arm.is_commanded() for arm in sim_arms.values()), 5.0, "motion")
+
+    def engage_on_ros() -> None:
+        sent.append(time.perf_counter())
+        stop_topic.publish(roslibpy.Message({"data": True}))
+
+    def release_on_ros() -> None:
+        release_topic.publish(roslibpy.Message({"data": '{"by": "bench"}'}))
+
+    latch = EStopLatch()
+    latch.subscribe(lambda change: stop_all(controllers) if change.engaged else None)
+    try:
+        _wait(lambda: client.is_connected, 5.0, "the rosbridge client")
+        driven = stop_latencies(
+            sim_arms,
+            engage=engage_on_ros,
+            release=release_on_ros,
+            released=lambda: not driver.latch.engaged,
+            set_moving=set_moving,
+            is_stopped=lambda name, arm: not sim_arms[name].is_commanded(),
+        )
+        deliveries = [a - s for s, a in zip(sent, arrived, strict=False)]
+        b50, b99 = np.percentile(deliveries, [50, 99])
+        report(
+            "rosbridge delivery of the stop (baseline)",
+            f"{b50 * 1e3:.2f} ms",
+            f"p50; p99 {b99 * 1e3:.2f} ms over {len(deliveries)} messages",
+        )
+        ok = report_row("/emergency_stop over ROS -> the ROS arms stopped", driven, deliveries)
+        executive = stop_latencies(
+            sim_arms,
+            engage=lambda: latch.engage(time.monotonic(), "bench"),
+            release=lambda: latch.release(time.monotonic(), "bench"),
+            released=lambda: not latch.engaged,
+            set_moving=set_moving,
+            is_stopped=lambda name, arm: not sim_arms[name].is_commanded(),
+        )
+        ok = (
+            report_row("executive's stop -> RosArmController -> stopped", executive, deliveries)
+            and ok
+        )
+    finally:
+        for controller in controllers.values():
+            controller.close()
+        client.close()
+        driver.stop()
+    return ok
+
+
 def main() -> int:
     logging.getLogger("cobench.runtime.executive.emergency").setLevel(logging.ERROR)  # 400 lines
     endpoint = free_endpoint()
@@ -242,6 +334,7 @@ def main() -> int:
         f"p50; p99 {b99 * 1e3:.2f} ms over {len(baseline)} messages",
     )
     ok = report_row("stop -> simulated arms stopped", simulated, baseline)
+    ok = ros_rows() and ok
     return 0 if ok else 1
 
 

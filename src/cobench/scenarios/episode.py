@@ -635,8 +635,12 @@ def run_scenario(
     *,
     record: str | Path | None = None,
     reinforce: str | Path | None = None,
+    robot: RobotFactory | None = None,
 ) -> ScenarioResult:
     """Play one episode and return its result (deterministic for a given config).
+
+    ``robot`` builds the robot instead of the in-process executive on the simulated arms
+    (``cobench.scenarios.ros_arms.ros_arms_robot``: the same executive, its arms over ROS).
 
     With ``reinforce`` (a skill library folder), every execution whose goal the world
     confirmed is counted into that library's skill graphs (``cobench skill show`` shows the
@@ -648,11 +652,11 @@ def run_scenario(
     A bad path raises ``RecordingError`` before the episode starts.
     """
     if record is not None:
-        if reinforce is not None:
-            raise ValueError("record and reinforce are separate runs: give one of them")
+        if reinforce is not None or robot is not None:
+            raise ValueError("a recorded run takes neither reinforce nor robot")
         return _run_recorded(config, record)
     with tempfile.TemporaryDirectory(prefix="cobench-episode-") as folder:
-        episode = Episode(config, Path(folder) / f"{TASK}.taskdb")
+        episode = Episode(config, Path(folder) / f"{TASK}.taskdb", robot=robot)
         try:
             if reinforce is not None:
                 reinforcer = SkillReinforcer(SkillLibrary(reinforce), episode.plans)

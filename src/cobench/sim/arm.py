@@ -161,6 +161,16 @@ class SimArmController:
             return True
         return bool(np.any(np.abs(self.bench.data.qvel[self._qvel]) > SETTLED_SPEED))
 
+    def joint_velocities(self) -> FloatArray:
+        """Measured joint speeds (rad/s)."""
+        return np.array(self.bench.data.qvel[self._qvel])
+
+    def fingers(self) -> tuple[FloatArray, FloatArray]:
+        """Each finger's opening (m) and speed (m/s), left then right (a driver's joint
+        states report them one by one)."""
+        data = self.bench.data
+        return np.array(data.qpos[self._finger_qpos]), np.array(data.qvel[self._finger_qvel])
+
     def end_effector_position(self) -> FloatArray:
         """World position of the tool centre point between the fingers (m)."""
         return np.array(self.bench.data.site_xpos[self._tcp_site])

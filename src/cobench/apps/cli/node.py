@@ -4,9 +4,11 @@ Kinds: ``taskmanager`` (the task tree manager, as ``cobench taskmanager``), ``so
 (hand positions in, ``/social_force/<agent>`` out), ``hand-tracker`` (point clouds from a
 camera, a recording or the simulated Kinect in, ``/hand/position`` out), ``gateway`` (the
 rosbridge WebSocket gateway onto the bus), ``foxglove`` (the bus live in Foxglove),
-``planner`` (hand samples and the task tree in, ``/planner/decision`` out), and a scenario's
-two halves, ``sim`` (the workbench and the scripted human; the clock) and ``executive`` (the
-robot's executive, stepped by ``sim``): see ``cobench.scenarios.distributed``.
+``planner`` (hand samples and the task tree in, ``/planner/decision`` out), a scenario's two
+halves, ``sim`` (the workbench and the scripted human; the clock) and ``executive`` (the
+robot's executive, stepped by ``sim``): see ``cobench.scenarios.distributed``; and
+``sim-arm --ros`` (the simulated arms as ros2_control arms behind a rosbridge server of their
+own, not on the bus: docs/hardware.md).
 
 Every node joins the bus the same way. ``--listen`` (repeatable) is where it accepts
 connections: by default an ephemeral loopback port, so that peers told about it (Zenoh's gossip)
@@ -151,6 +153,33 @@ def configure(
     tracker.add_argument("--output", default="/hand/position", help="the hand topic")
     bus_arguments(tracker)
     tracker.set_defaults(handler=run_hand_tracker)
+
+    sim_arm = kinds.add_parser(
+        "sim-arm",
+        help="the simulated arms as ros2_control arms behind a rosbridge server",
+        description="Steps the simulated workbench in real time and serves its two arms as a "
+        "ros2_control arm is served: /<arm>/joint_states out, /<arm>/arm_controller/"
+        "joint_trajectory and /<arm>/gripper_controller/commands in, on its own rosbridge "
+        "WebSocket (no Zenoh bus). cobench.hardware.RosArmController drives them as it drives "
+        "a lab's arms (docs/hardware.md).",
+    )
+    sim_arm.add_argument(
+        "--ros", action="store_true", required=True,
+        help="serve the ROS interfaces (the only ones it has; required so the command says so)",
+    )  # fmt: skip
+    sim_arm.add_argument("--host", default="127.0.0.1", help="WebSocket address (loopback)")
+    sim_arm.add_argument("--port", type=int, default=9090, help="WebSocket port (9090; 0: any)")
+    sim_arm.add_argument(
+        "--profile",
+        default="youbot-sim",
+        metavar="NAME|FILE",
+        help="the arms' ROS profile: youbot-sim (default: the driver's names, the model's "
+        "limits), youbot, or a YAML file",
+    )
+    sim_arm.add_argument("--speed", type=float, default=1.0, help="times real time (1)")
+    sim_arm.add_argument("--seed", type=int, default=0, help="the workbench's seed")
+    options.add_token(sim_arm, "the secret rosbridge clients present (needed beyond loopback)")
+    sim_arm.set_defaults(handler=run_sim_arm)
 
     gateway = kinds.add_parser(
         "gateway",
@@ -400,6 +429,22 @@ def run_hand_tracker(args: argparse.Namespace) -> int:
         bus=bus_options(args),
     )
     return hand_tracker.run_hand_tracker(options)
+
+
+def run_sim_arm(args: argparse.Namespace) -> int:
+    """``cobench node sim-arm --ros``."""
+    from cobench.runtime.ros_arms.node import SimArmOptions, run_sim_arms
+
+    return run_sim_arms(
+        SimArmOptions(
+            host=args.host,
+            port=args.port,
+            token=args.token,
+            profile=args.profile,
+            speed=args.speed,
+            seed=args.seed,
+        )
+    )
 
 
 def run_gateway(args: argparse.Namespace) -> int:

@@ -93,6 +93,21 @@ def add_parser(commands: Any) -> None:
         "own process over Zenoh on loopback, supervised; the same episode, plus "
         '"processes" in the JSON',
     )
+    run.add_argument(
+        "--arms",
+        choices=("sim", "ros"),
+        default="sim",
+        help="ros: the robot's executive drives the arms over ROS, as it would a lab's "
+        "ros2_control arms (RosArmController through a loopback rosbridge server in front of "
+        "the simulated arms; docs/hardware.md); sim (default): it drives them directly",
+    )
+    run.add_argument(
+        "--arm-profile",
+        default="youbot-sim",
+        metavar="NAME|FILE",
+        help="--arms ros: the arms' ROS profile, a shipped one (youbot-sim, default; youbot) "
+        "or a YAML file",
+    )
     run.set_defaults(handler=main)
 
 
@@ -144,6 +159,23 @@ def main(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
+    robot = None
+    if args.arms == "ros":
+        if args.distributed or args.record is not None or args.reinforce is not None:
+            print(
+                "cobench run: --arms ros drives an embedded run's arms; it cannot be combined "
+                "with --distributed, --record or --reinforce",
+                file=sys.stderr,
+            )
+            return 2
+        from cobench.hardware.profile import ProfileError, profile_argument
+        from cobench.scenarios.ros_arms import ros_arms_robot
+
+        try:
+            robot = ros_arms_robot(profile_argument(args.arm_profile))
+        except ProfileError as error:
+            print(f"cobench run: {error}", file=sys.stderr)
+            return 2
     if args.distributed:
         from cobench.runtime.recording import RecordingError
         from cobench.scenarios.distributed import run_distributed
@@ -157,7 +189,7 @@ def main(args: argparse.Namespace) -> int:
             print(f"cobench run: {error}", file=sys.stderr)
             return 1
     elif args.record is None:
-        out = run_scenario(config, reinforce=args.reinforce).to_dict()
+        out = run_scenario(config, reinforce=args.reinforce, robot=robot).to_dict()
     else:
         from cobench.runtime.recording import RecordingError
 

@@ -143,6 +143,10 @@ class RosbridgeGateway:
         keys: agent id to agent key: the agents clients may act as on ``/task_tree/adjust``,
             whose calls are signed; None: calls are forwarded as they are.
         clock: wall-clock seconds, stamped on signed calls.
+        on_disconnect: called with the topics a client had advertised when it goes (from
+            the server's thread: it must not block), so that a node whose commands came from
+            that client can hold what it drives, as a driver stops an arm whose commander is
+            gone.
     """
 
     def __init__(
@@ -162,8 +166,10 @@ class RosbridgeGateway:
         max_message_bytes: int = MAX_MESSAGE_BYTES,
         keys: Mapping[str, str] | None = None,
         clock: Callable[[], float] = time.time,
+        on_disconnect: Callable[[frozenset[str]], None] | None = None,
     ) -> None:
         self.bus = bus
+        self._on_disconnect = on_disconnect
         self._keys = (
             None if keys is None else {agent: check_key(key, agent) for agent, key in keys.items()}
         )
@@ -241,7 +247,15 @@ class RosbridgeGateway:
         """The client is gone: drop its subscriptions and advertisements."""
         for topic in list(session.subscriptions):
             self._drop_subscription(session, topic)
+        advertised = frozenset(session.advertised)
         session.advertised.clear()
+        if advertised and self._on_disconnect is not None:
+            try:
+                self._on_disconnect(advertised)
+            except Exception:
+                log.exception(
+                    "the disconnect handler failed for rosbridge client %d", session.client_id
+                )
         session.mark_closed()
         with self._lock:
             if self._sessions.pop(session.client_id, None) is None:

@@ -39,6 +39,10 @@ from cobench.runtime.recording.topics import (
     TASK_TREE_MSG_TOPIC,
     TF_TOPIC,
 )
+from cobench.runtime.rosbridge.arm_messages import (
+    float64_multi_array_from_ros,
+    joint_trajectory_from_ros,
+)
 
 STRING = "std_msgs/String"
 """A text message: ``{"data": str}``."""
@@ -57,6 +61,12 @@ TASK_TREE = "cobench_msgs/TaskTree"
 ELLIPSE = "cobench_msgs/Ellipse"
 TYPED = (JOINT_STATE, TF_MESSAGE, MARKER_ARRAY, DECISION, TASK_TREE, ELLIPSE)
 """Types whose bus payload is the message's JSON form, bridged as it is."""
+
+JOINT_TRAJECTORY = "trajectory_msgs/JointTrajectory"
+"""A ros2_control JointTrajectoryController's command, from clients (``arm_messages``)."""
+
+FLOAT64_MULTI_ARRAY = "std_msgs/Float64MultiArray"
+"""A forward command controller's command (a gripper's), from clients."""
 
 POINT_CLOUD2 = "sensor_msgs/PointCloud2"
 """The Kinect's cloud as ROS has it (x, y, z and packed rgb; ``data`` in base64, as rosbridge
@@ -210,6 +220,8 @@ CONVERTERS: dict[str, _Converter] = {
     BOOL: _Converter(_bool_to_ros, _bool_from_ros),
     **{name: _Converter(_typed_to_ros, _subscribe_only) for name in TYPED},
     POINT_CLOUD2: _Converter(_point_cloud2_to_ros, _subscribe_only),
+    JOINT_TRAJECTORY: _Converter(_typed_to_ros, joint_trajectory_from_ros),
+    FLOAT64_MULTI_ARRAY: _Converter(_typed_to_ros, float64_multi_array_from_ros),
 }
 
 
