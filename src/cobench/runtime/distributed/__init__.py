@@ -13,7 +13,12 @@ for a social force node that starts again.
 
 from cobench.runtime.distributed.arms import ArmState, RemoteArm
 from cobench.runtime.distributed.force import ForceFeed
-from cobench.runtime.distributed.journal import JournalBus, JournalDivergenceError, JournalError
+from cobench.runtime.distributed.journal import (
+    JournalBus,
+    JournalDivergenceError,
+    JournalError,
+    has_ended,
+)
 from cobench.runtime.distributed.lockstep import (
     ExecutiveHost,
     RemoteExecutive,
@@ -40,6 +45,7 @@ __all__ = [
     "TickRequest",
     "arm_state",
     "check_same_manager",
+    "has_ended",
     "manager_version",
     "status_service",
     "tick_service",

@@ -156,6 +156,17 @@ def _read(path: Path) -> _Journal | None:
     return _Journal(header, entries, received, published, ended, complete)
 
 
+def has_ended(path: Path, episode: Mapping[str, Any]) -> bool:
+    """Whether ``path`` is the journal of ``episode`` (JSON) and that episode has ended: a
+    simulator restarted after it kept its result has nothing left to play."""
+    try:
+        found = _read(path)
+    except JournalError:
+        return False
+    wanted = json.loads(json.dumps(dict(episode)))
+    return found is not None and found.ended and found.header.get("episode") == wanted
+
+
 def _received(record: dict[str, Any]) -> tuple[str, bytes]:
     """A ``received`` line's (service, payload); ``ValueError`` if it is not one."""
     service, payload = record["received"], record["payload"]

@@ -35,6 +35,7 @@ from cobench.runtime.distributed import (
     JournalDivergenceError,
     RemoteExecutive,
     check_same_manager,
+    has_ended,
     manager_version,
     status_service,
 )
@@ -338,12 +339,31 @@ def run_sim_node(options: SimNodeOptions) -> int:
 
         return NodeHandle(close, done)
 
+    if _ended_already(options):
+        print(
+            f"sim: the episode of {options.journal} had ended and its result is in "
+            f"{options.result}: nothing left to play",
+            flush=True,
+        )
+        return 0
     describe = f"{options.episode.scenario} workbench, the clock"
     code = serve("sim", options.bus, start, describe, check)
     run = holder.get("run")
     if code == 0 and run is not None and (run.error is not None or run.result is None):
         return 1
     return code
+
+
+def _ended_already(options: SimNodeOptions) -> bool:
+    """Whether this simulator is a restart of one killed after it kept its episode's result
+    and marked the journal ended (and before it exited)."""
+    if options.journal is None or options.result is None or not options.result.is_file():
+        return False
+    try:
+        config = config_of(options.episode)
+    except ValueError:
+        return False  # the node's own check says what is wrong
+    return has_ended(options.journal, summary(config))
 
 
 def _write_atomically(path: Path, text: str) -> None:
