@@ -19,9 +19,9 @@ over roslibpy, and stopped
   rosbridge client, timed until both arms' command states hold (the driver applies it at its
   next 10 ms step); its baseline is the same message's delivery from the client to the
   driver's bus, in the same run;
-- by the executive's side: its latch engaged in this process, whose listener calls
-  ``stop_all`` on the ``RosArmController``\\ s (an empty trajectory and the fingers held),
-  timed until the driver holds both arms.
+- by the executive's side: its latch engaged in this process, which the
+  ``RosArmController``\\ s obey (each sends the stop, an empty trajectory, the moment it
+  engages), timed until the driver holds both arms.
 
 Fails (exit 1) if a row's p99 is 50 ms or more, or a trial's arms never stopped.
 
@@ -223,7 +223,6 @@ def ros_rows() -> bool:
 
     from cobench.hardware import shipped_profile
     from cobench.hardware.ros_arm import RosArmController
-    from cobench.robot.estop import stop_all
     from cobench.runtime.ros_arms.node import SimArmOptions, SimulatedRosArms
 
     logging.getLogger("cobench.runtime.ros_arms.bridge").setLevel(logging.ERROR)
@@ -231,8 +230,10 @@ def ros_rows() -> bool:
     driver = SimulatedRosArms(SimArmOptions(port=0)).start()
     client = roslibpy.Ros(host="127.0.0.1", port=driver.server.port)
     client.run(timeout=10)
+    latch = EStopLatch()  # the executive's side: its controllers obey it themselves
     controllers = {
-        name: RosArmController(driver.url, f"/{name}", profile) for name in layout.ARM_NAMES
+        name: RosArmController(driver.url, f"/{name}", profile, latch=latch)
+        for name in layout.ARM_NAMES
     }
     sim_arms = {name: driver.bench.arm(name) for name in layout.ARM_NAMES}
     stop_topic = roslibpy.Topic(client, STOP_TOPIC, "std_msgs/msg/Bool")
@@ -257,8 +258,6 @@ def ros_rows() -> bool:
     def release_on_ros() -> None:
         release_topic.publish(roslibpy.Message({"data": '{"by": "bench"}'}))
 
-    latch = EStopLatch()
-    latch.subscribe(lambda change: stop_all(controllers) if change.engaged else None)
     try:
         _wait(lambda: client.is_connected, 5.0, "the rosbridge client")
         driven = stop_latencies(

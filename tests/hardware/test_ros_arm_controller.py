@@ -13,7 +13,13 @@ import pytest
 import roslibpy
 
 from cobench.hardware import shipped_profile
-from cobench.hardware.ros_arm import ArmConnectionError, RosArmController, trajectory_message
+from cobench.hardware.ros_arm import (
+    ArmConnectionError,
+    ArmStoppedError,
+    RosArmController,
+    trajectory_message,
+)
+from cobench.robot.estop import EStopLatch
 from cobench.runtime.bus import InProcessBus
 from cobench.runtime.ros_arms.bridge import RosArmBridge
 from cobench.runtime.ros_arms.node import SimArmOptions, SimulatedRosArms
@@ -42,17 +48,37 @@ def arms() -> Iterator[SimulatedRosArms]:
         yield served
 
 
+@pytest.fixture(autouse=True)
+def released(arms: SimulatedRosArms) -> Iterator[None]:
+    """Each test starts with the driver's stop released, whatever the one before left."""
+    yield
+    if arms.latch.engaged:
+        arms.emergency.release("the test")
+
+
+def departed(arms: SimulatedRosArms, close: Callable[[], object]) -> None:
+    """``close()`` a client that commanded the arm, and wait until the driver has held the
+    arm for its departure, so that the hold cannot land on a later test's motion."""
+    departures = arms.bridge.departures
+    close()
+    wait_until(lambda: arms.bridge.departures > departures, "the driver to see it go")
+
+
 @pytest.fixture
 def controller(arms: SimulatedRosArms) -> Iterator[RosArmController]:
-    with RosArmController(arms.url, f"/{ARM}", PROFILE, base=layout.arm_base_pose(ARM)) as arm:
+    arm = RosArmController(arms.url, f"/{ARM}", PROFILE, base=layout.arm_base_pose(ARM))
+    try:
         yield arm
+    finally:
+        departed(arms, arm.close)
 
 
 def test_a_command_beyond_the_profiles_limits_is_refused_and_nothing_is_sent(
     arms: SimulatedRosArms,
 ) -> None:
     soft = shipped_profile("youbot")  # the real driver's soft limits, narrower than the model's
-    with RosArmController(arms.url, f"/{ARM}", soft) as arm:
+    arm = RosArmController(arms.url, f"/{ARM}", soft)
+    try:
         before, sent = arm.joint_positions(), arm.sent
         target = before.copy()
         target[3] = 3.5  # within the model's joint_4 limit, beyond the driver's 3.4292
@@ -63,6 +89,8 @@ def test_a_command_beyond_the_profiles_limits_is_refused_and_nothing_is_sent(
         assert arm.sent == sent
         time.sleep(0.2)
         assert np.allclose(arm.joint_positions(), before, atol=1e-3)
+    finally:
+        departed(arms, arm.close)
 
 
 @pytest.fixture
@@ -85,7 +113,7 @@ def publish(arms: SimulatedRosArms) -> Iterator[Callable[[dict], None]]:
     try:
         yield send
     finally:
-        client.close()
+        departed(arms, client.close)
 
 
 def test_the_arm_side_refuses_a_trajectory_naming_a_joint_it_does_not_have(
@@ -96,6 +124,7 @@ def test_the_arm_side_refuses_a_trajectory_naming_a_joint_it_does_not_have(
     names[4] = "wrist_roll"
     refused = len(arms.bridge.refused)
     publish(trajectory_message(tuple(names), before + DELTA, 1.0))
+    wait_until(lambda: len(arms.bridge.refused) > refused, "the refusal")
     assert "the arm has no joint wrist_roll" in arms.bridge.refused[refused]
     assert np.allclose(controller.joint_positions(), before, atol=1e-3)
 
@@ -111,6 +140,7 @@ def test_the_arm_side_refuses_a_trajectory_beyond_its_limits_whole(
                               "time_from_start": {"sec": 2, "nanosec": 0}})  # fmt: skip
     refused = len(arms.bridge.refused)
     publish(message)
+    wait_until(lambda: len(arms.bridge.refused) > refused, "the refusal")
     assert "arm_joint_2 = 9 rad is outside" in arms.bridge.refused[refused]
     time.sleep(0.3)
     assert np.allclose(controller.joint_positions(), before, atol=1e-3)  # not even point 1
@@ -125,7 +155,15 @@ def test_a_trajectory_of_several_points_is_played_to_its_last(
     message["points"].append({**message["points"][0], "positions": last.tolist(),
                               "time_from_start": {"sec": 1, "nanosec": 200_000_000}})  # fmt: skip
     publish(message)
-    wait_until(lambda: np.allclose(controller.joint_positions(), last, atol=0.01), "the last point")
+    seen = []
+
+    def at_last() -> bool:
+        seen.append(controller.joint_positions())
+        return bool(np.allclose(seen[-1], last, atol=0.01))
+
+    wait_until(at_last, "the last point")
+    # the first segment is played to its end (where the arm comes to rest) before the next
+    assert min(float(np.max(np.abs(q - first))) for q in seen) < 0.01
     controller.command_joints(start, 0.0)
     wait_until(lambda: not controller.is_moving(), "the way back")
 
@@ -137,7 +175,7 @@ def test_an_arm_whose_commander_goes_holds_where_it_is(arms: SimulatedRosArms) -
     far[0] += 1.5  # about two seconds' travel, as fast as the speed limit allows
     arm.command_joints(far, 0.0)
     time.sleep(0.8)
-    arm.close()  # gone mid-motion
+    departed(arms, arm.close)  # gone mid-motion
     watcher = RosArmController(arms.url, f"/{ARM}", PROFILE)
     try:
         wait_until(lambda: not watcher.is_moving(), "the arm to hold", timeout=5)
@@ -148,7 +186,7 @@ def test_an_arm_whose_commander_goes_holds_where_it_is(arms: SimulatedRosArms) -
         watcher.command_joints(start, 0.0)
         wait_until(lambda: not watcher.is_moving(), "the way back")
     finally:
-        watcher.close()
+        departed(arms, watcher.close)
 
 
 # -- failures, on an arm side the test steps itself ------------------------------------------
@@ -252,3 +290,45 @@ def test_the_arm_sides_emergency_stop_holds_both_arms_until_a_person_releases_it
         wait_until(lambda: np.allclose(controller.joint_positions(), start, atol=0.01), "back")
     finally:
         client.close()
+
+
+def test_a_controller_given_the_latch_stops_at_once_and_refuses_commands_while_it_holds(
+    arms: SimulatedRosArms,
+) -> None:
+    latch = EStopLatch()
+    arm = RosArmController(arms.url, f"/{ARM}", PROFILE, latch=latch)
+    try:
+        start = arm.joint_positions()
+        far = start + np.array([1.2, 0.0, 0.0, 0.0, 0.0])
+        arm.command_joints(far, 0.0)
+        time.sleep(0.6)
+        latch.engage(time.monotonic(), "test")  # the listener sends the stop
+        wait_until(lambda: not arm.is_moving(), "the arm to hold", timeout=5)
+        held = arm.joint_positions()
+        assert held[0] < far[0] - 0.1
+        sent = arm.sent
+        with pytest.raises(ArmStoppedError, match="emergency stop is engaged"):
+            arm.command_joints(far, 0.0)
+        with pytest.raises(ArmStoppedError):
+            arm.command_gripper(0.005)
+        assert arm.sent == sent
+        latch.release(time.monotonic(), "ada")
+        arm.command_joints(start, 0.0)
+        wait_until(lambda: np.allclose(arm.joint_positions(), start, atol=0.01), "back")
+    finally:
+        departed(arms, arm.close)
+
+
+def test_joint_states_whose_stamps_go_back_are_not_fresh(
+    stepped: tuple[RosArmBridge, RosbridgeServer, Workbench],
+) -> None:
+    bridge, server, bench = stepped
+    bench.step(0.5)
+    bridge.publish_states(bench.time)
+    with RosArmController(server.url.rstrip("/"), f"/{ARM}", PROFILE) as arm:
+        newest = arm.wait_for_state(0.4, 5.0)
+        assert newest is not None
+        bridge.publish_states(0.1)  # a driver restarted: its clock went back
+        wait_until(lambda: arm.bad_states == 1, "the old state to be dropped")
+        assert "older than the newest" in arm.last_bad_state
+        assert arm.wait_for_state(-1.0, 0.1) == newest

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from cobench.robot import FakeArmController, StopCommand
@@ -56,7 +56,8 @@ def valid_person(value: Any) -> bool:
     return isinstance(value, str) and 0 < len(value.strip()) <= 64 and value.strip().isprintable()
 
 
-@settings(max_examples=300, deadline=None)
+# generating 40 operations is slow on a loaded machine: no health check fails for it
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(operations, max_size=40))
 def test_any_sequence_keeps_the_latchs_promises(ops: list[tuple[str, float, Any]]) -> None:
     latch = EStopLatch(EStopParams(heartbeat_timeout=TIMEOUT))

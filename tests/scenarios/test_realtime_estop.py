@@ -1,7 +1,7 @@
 """The real-time episode (what ``cobench demo`` plays) owns its arms' emergency stop: the
-executive's heartbeat goes out at 10 Hz while it plays, a loop that stalls past the timeout
-engages the stop (the arms held until a person releases it), ``/emergency_stop`` engages
-it, and a release by name lets the robot go on."""
+executive's heartbeat goes out while it plays but the demo does not watch its own (a stalled
+loop stalls its arms too, and must not stop the demo by itself), ``/emergency_stop`` engages
+the stop, the arms are held until a person releases it by name, and the robot goes on."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from cobench.scene import layout
 pytestmark = pytest.mark.slow
 
 
-def test_a_stalled_loop_engages_the_stop_and_the_arms_wait_for_a_person(tmp_path: Path) -> None:
+def test_the_demo_beats_owns_its_stop_and_the_arms_wait_for_a_person(tmp_path: Path) -> None:
     bus = InProcessBus()
     beats: list[float] = []
     states: list[dict[str, Any]] = []
@@ -41,10 +41,8 @@ def test_a_stalled_loop_engages_the_stop_and_the_arms_wait_for_a_person(tmp_path
     realtime.start()
     try:
         wait_for(lambda: len(beats) >= 12, 30.0, "the executive's heartbeats")
-        rate = (len(beats) - 2) / (beats[-1] - beats[1])
-        assert 7.0 <= rate <= 11.0, rate
-        assert realtime.estop.watching
-        assert not realtime.estop.engaged
+        # its own heartbeat is not watched: one loop steps the executive and the arms
+        assert not realtime.estop.watching
         after_step = episode.hooks.after_step
 
         def stall(ep: Any, t: float) -> None:  # the loop hangs once, for 0.9 s
@@ -52,18 +50,22 @@ def test_a_stalled_loop_engages_the_stop_and_the_arms_wait_for_a_person(tmp_path
             time.sleep(0.9)
             after_step(ep, t)
 
+        stalls = len(beats)
         episode.hooks.after_step = stall  # type: ignore[method-assign]
-        wait_for(lambda: realtime.estop.engaged, 10.0, "the lost heartbeat to engage the stop")
-        assert realtime.estop.snapshot()["source"] == "heartbeat"
+        wait_for(lambda: len(beats) >= stalls + 12, 30.0, "the loop to go on after the stall")
+        assert not realtime.estop.engaged  # a stall does not stop the demo by itself
+        bus.publish(STOP_TOPIC, b'{"data": true}')
+        wait_for(lambda: realtime.estop.engaged, 10.0, "the topic to engage the stop")
+        assert realtime.estop.snapshot()["source"] == "topic"
         wait_for(
             lambda: any(e["agent"] == "estop" and e["type"] == "stopped" for e in episode.events),
             10.0,
             "the arms to be stopped",
         )
-        time.sleep(1.0)  # beating again, yet the arms stay held: only a person releases them
+        time.sleep(1.0)  # the arms stay held: only a person releases them
         assert realtime.estop.engaged
         assert not any(arm.is_commanded() for arm in arms)
-        assert states[-1]["engaged"] is True
+        wait_for(lambda: states[-1]["engaged"] is True, 10.0, "the state to say so")
         bus.publish(RELEASE_TOPIC, b'{"by": ""}')
         assert realtime.estop.engaged
         bus.publish(RELEASE_TOPIC, release_payload("alice"))

@@ -19,6 +19,10 @@ stop and raises :class:`ArmConnectionError` from then on; when the connection is
 raises too (the arm's own driver must then stop it: the simulated one does, see
 ``cobench.runtime.ros_arms``).
 
+Given an emergency stop latch (:class:`~cobench.robot.estop.EStopLatch`), the controller obeys
+it itself: the moment it engages, the arm is sent the stop (from the thread that engaged it),
+and while it holds every command raises :class:`ArmStoppedError` and nothing is sent.
+
 The arm's clock is the stamps of its joint states: a motion is under way until its stamp plus
 its duration, or while a joint or finger still moves faster than its settled speed.
 """
@@ -26,6 +30,7 @@ its duration, or while a joint or finger still moves faster than its settled spe
 from __future__ import annotations
 
 import contextlib
+import logging
 import math
 import threading
 import time
@@ -43,16 +48,20 @@ from cobench.robot.controller import (
     validate_gripper_command,
     validate_joint_command,
 )
+from cobench.robot.estop import EStopLatch, EStopTransition
 from cobench.robot.kinematics import FloatArray, end_effector_position
 
 __all__ = [
     "INSTALL_HINT",
     "ArmConnectionError",
+    "ArmStoppedError",
     "JointStateReading",
     "RosArmController",
     "parse_joint_state",
     "rosbridge_address",
 ]
+
+log = logging.getLogger(__name__)
 
 INSTALL_HINT = "driving an arm over ROS needs roslibpy: pip install 'cobench[ros]'"
 
@@ -70,6 +79,10 @@ FLOAT64_MULTI_ARRAY = "std_msgs/msg/Float64MultiArray"
 
 class ArmConnectionError(RuntimeError):
     """The arm's rosbridge connection or its joint states failed: nothing more is sent."""
+
+
+class ArmStoppedError(RuntimeError):
+    """A command while the emergency stop holds the arm: refused, nothing sent."""
 
 
 def rosbridge_address(url: str) -> tuple[str, int, bool]:
@@ -188,6 +201,7 @@ class RosArmController:
         profile: its joint names, limits and topics (the shipped youBot's by default).
         base: the arm base's pose in the table frame (4x4), for the TCP by forward kinematics.
         token: the server's shared secret, if it has one (sent as ``Authorization: Bearer``).
+        latch: the emergency stop this arm obeys (None: none).
         clock: wall-clock seconds, for the state timeout.
     """
 
@@ -199,6 +213,7 @@ class RosArmController:
         *,
         base: npt.ArrayLike | None = None,
         token: str | None = None,
+        latch: EStopLatch | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.profile = profile = youbot_profile() if profile is None else profile
@@ -223,6 +238,8 @@ class RosArmController:
         self._motion_end = -math.inf
         self._finger_end = -math.inf
         self._gripper_target: float | None = None
+        self.latch = latch
+        self._unsubscribe: Callable[[], None] | None = None
         headers = None if token is None else {"Authorization": f"Bearer {token}"}
         self._ros = roslibpy.Ros(host=host, port=port, is_secure=secure, headers=headers)
         try:
@@ -258,6 +275,7 @@ class RosArmController:
                     else ""
                 )
             )
+        self._unsubscribe = None if latch is None else latch.subscribe(self._on_stop)
 
     # -- the state stream ---------------------------------------------------------------
 
@@ -270,8 +288,13 @@ class RosArmController:
                 self.last_bad_state = str(error)
             return
         with self._fresh:
-            if self._reading is None or reading.stamp >= self._reading.stamp:
-                self._reading = reading
+            if self._reading is not None and reading.stamp < self._reading.stamp:
+                # stamps going back (a driver restarted): not fresh, so a stream that only
+                # repeats the past goes quiet and stops the arm
+                self.bad_states += 1
+                self.last_bad_state = "a joint state older than the newest one"
+                return
+            self._reading = reading
             self._received_at = self.clock()
             self._fresh.notify_all()
 
@@ -318,6 +341,22 @@ class RosArmController:
         assert reading is not None
         return reading
 
+    def _on_stop(self, change: EStopTransition) -> None:
+        if change.engaged:
+            try:
+                self.stop()
+            except Exception as error:  # told to the caller at its next call
+                log.error("arm %s: the emergency stop could not stop it: %s", self.namespace, error)
+
+    def _obey(self) -> None:
+        latch = self.latch
+        if latch is not None and latch.engaged:
+            source = latch.snapshot()["source"]
+            raise ArmStoppedError(
+                f"arm {self.namespace}: the emergency stop is engaged ({source}); "
+                "a person releases it"
+            )
+
     def _send(self, topic: Any, message: dict[str, Any]) -> None:
         topic.publish(_roslibpy().Message(message))
         with self._lock:
@@ -336,6 +375,7 @@ class RosArmController:
     def command_joints(self, q: npt.ArrayLike, duration: float) -> None:
         """Move to ``q`` in ``duration`` s, stretched to the profile's speed limits."""
         target, seconds = validate_joint_command(q, duration, self.arm)
+        self._obey()
         reading = self._current()
         effective = max(seconds, max_joint_speed_duration(reading.q, target, self.arm))
         self._send(self._trajectory, trajectory_message(self.profile.joints, target, effective))
@@ -345,6 +385,7 @@ class RosArmController:
     def command_gripper(self, width: float) -> None:
         """Open each finger to ``width`` m (0 closes the gripper)."""
         value = validate_gripper_command(width, self.arm)
+        self._obey()
         reading = self._current()
         travel = float(np.max(np.abs(reading.fingers - value))) / self.arm.finger_velocity
         self._send(self._gripper, gripper_message(value, len(self.profile.fingers)))
@@ -353,14 +394,20 @@ class RosArmController:
             self._gripper_target = value
 
     def stop(self) -> None:
-        """Hold where the arm is: an empty trajectory, and the fingers at their opening."""
-        reading = self._current()
+        """Hold where the arm is: an empty trajectory first, whatever else has failed; then,
+        if the fingers are travelling, hold them at their opening (fingers at rest keep their
+        command, so a grip on a block keeps its squeeze)."""
         self._send(self._trajectory, trajectory_message(self.profile.joints, None, 0.0))
-        width = float(np.clip(np.mean(reading.fingers), 0.0, self.arm.finger_max))
-        self._send(self._gripper, gripper_message(width, len(self.profile.fingers)))
+        reading = self._current()
+        with self._lock:
+            travelling = reading.stamp < self._finger_end
+        if travelling or np.any(np.abs(reading.finger_speeds) > FINGER_SETTLED_SPEED):
+            width = float(np.clip(np.mean(reading.fingers), 0.0, self.arm.finger_max))
+            self._send(self._gripper, gripper_message(width, len(self.profile.fingers)))
+            with self._lock:
+                self._gripper_target = width
         with self._lock:
             self._motion_end = self._finger_end = reading.stamp
-            self._gripper_target = width
 
     def is_moving(self) -> bool:
         """Whether a commanded motion's duration has not passed, or a joint or finger still
@@ -390,6 +437,9 @@ class RosArmController:
         """Disconnect. The arm's driver sees its commander go (the simulated one holds)."""
         with self._lock:
             self._closing = True
+        if self._unsubscribe is not None:
+            self._unsubscribe()
+            self._unsubscribe = None
         # Only the connection: the server drops a gone client's subscriptions and topics
         # itself (roslibpy's own unsubscribe would race the close on its reactor).
         with contextlib.suppress(Exception):  # already gone: nothing to release

@@ -25,6 +25,7 @@ send commands), so the arms stay where they stopped whatever they are told.
 from __future__ import annotations
 
 import enum
+import logging
 import math
 import threading
 from collections.abc import Callable, Mapping
@@ -33,6 +34,8 @@ from typing import Any
 
 from cobench.robot.command_state import CommandState
 from cobench.robot.controller import ArmController
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "ArmHold",
@@ -296,8 +299,11 @@ class EStopLatch:
             return
         with self._lock:
             listeners = list(self._listeners)
-        for listener in listeners:
-            listener(transition)
+        for listener in listeners:  # every one is told, whatever one of them does
+            try:
+                listener(transition)
+            except Exception:
+                log.exception("an emergency stop listener failed on %s", transition.op)
 
 
 @dataclass(frozen=True, slots=True)

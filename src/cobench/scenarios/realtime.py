@@ -23,10 +23,10 @@ It owns the arms, so it owns their emergency stop (docs/safety.md,
 ``/emergency_stop/release`` releases it by a person's name, ``/emergency_stop/state`` says
 where it is, and :meth:`RealTimeEpisode.engage` / :meth:`RealTimeEpisode.release` do the same
 from this process (``cobench demo`` engages it on ``SIGUSR1``). The executive's heartbeat
-(``/executive/heartbeat``, 10 Hz) goes out after its ticks while the episode plays, and is
-watched: a loop that stalls for the latch's timeout (0.5 s) engages the stop, which then
-holds until a person releases it. Once the episode has ended the heartbeat is no longer
-watched.
+(``/executive/heartbeat``, 10 Hz) goes out after its ticks while the episode plays, for any
+other owner of arms to watch; the demo does not watch its own: its executive and its arms are
+stepped by the same loop, so an executive that stalls stalls the arms with it, and a stall
+(a kernel compiled on first use, a loaded machine) must not stop the demo by itself.
 
 Publishing never waits for a subscriber: the bus callbacks of the web gateway only enqueue.
 With ``record``, every topic also goes to an MCAP file (``McapRecorder``; the visual streams
@@ -204,7 +204,7 @@ class RealTimeEpisode:
             kinect=options.kinect,
             observations=record is not None,
         )
-        self.estop_node = EmergencyStopNode(bus, self.estop, owner="demo")
+        self.estop_node = EmergencyStopNode(bus, self.estop, owner="demo", watch_heartbeat=False)
         self.heartbeat = HeartbeatPublisher(bus)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -300,7 +300,6 @@ class RealTimeEpisode:
                 after_step=self._after_step,
                 pace=Pacer(self.options.speed, self._stop).wait_for,
             )
-            self.estop.unwatch()  # the executive is done: its silence is no longer a fault
             if self.on_result is not None:
                 self.on_result(result)
             while not self._stop.is_set():

@@ -15,7 +15,6 @@ roslibpy, in lockstep with the simulation.
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
 from cobench.hardware.profile import RosArmProfile, shipped_profile
@@ -51,27 +50,32 @@ class RosArmsRobot:
             services=(),
             on_disconnect=self.bridge.client_gone,
         )
-        self._server = RosbridgeServer(self._gateway, port=0).start()
-        self.bridge.publish_states(episode.bench.time)
-        # the robot tree of ROS arms waits for states, so a quiet stream is not a failure
-        patient = _patient(profile)
-        self.controllers: Mapping[str, RosArmController] = {
-            name: RosArmController(
-                self._server.url.rstrip("/"),
-                f"/{name}",
-                patient,
-                base=layout.arm_base_pose(name),
+        self._server = RosbridgeServer(self._gateway, port=0)
+        self.controllers: dict[str, RosArmController] = {}
+        try:
+            self._server.start()
+            self.bridge.publish_states(episode.bench.time)
+            # in lockstep the states come when the simulation is there: a slow step on a
+            # loaded machine is not a quiet stream
+            patient = _patient(profile)
+            for name in layout.ARM_NAMES:
+                self.controllers[name] = RosArmController(
+                    self._server.url.rstrip("/"),
+                    f"/{name}",
+                    patient,
+                    base=layout.arm_base_pose(name),
+                )
+            self._executive: CooperativeExecutive = robot_executive(
+                episode.config,
+                episode.robot_tree,
+                episode.plans,
+                self.controllers,
+                episode.world,
+                episode.bench.state,
             )
-            for name in layout.ARM_NAMES
-        }
-        self._executive: CooperativeExecutive = robot_executive(
-            episode.config,
-            episode.robot_tree,
-            episode.plans,
-            self.controllers,
-            episode.world,
-            episode.bench.state,
-        )
+        except BaseException:
+            self.close()  # nothing half-built outlives a failed start
+            raise
 
     # -- ExecutiveView ------------------------------------------------------------------
 

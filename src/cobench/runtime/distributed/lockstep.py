@@ -86,6 +86,9 @@ class TickRequest(msgspec.Struct, frozen=True):
         readings: per arm, ``[separation, speed]`` (m, m/s).
         arms: per arm, its state.
         world: what the executive's world reads (opaque here: see ``ExecutiveHost``).
+        emergency_stop: whether the simulator's emergency stop holds the arms at this tick:
+            the executive then holds its executions and decides nothing, at this very tick
+            (and again, the same, when a restarted executive makes it again).
     """
 
     seq: int
@@ -96,6 +99,7 @@ class TickRequest(msgspec.Struct, frozen=True):
     readings: dict[str, tuple[float, float]]
     arms: dict[str, ArmState]
     world: dict[str, Any]
+    emergency_stop: bool = False
 
 
 class TickReply(msgspec.Struct, frozen=True):
@@ -205,6 +209,7 @@ class RemoteExecutive:
             readings={arm: (r.separation, r.speed) for arm, r in senses.arms.items()},
             arms={name: arm_state(arm, self.arm_time()) for name, arm in self.arms.items()},
             world=self.world(),
+            emergency_stop=senses.emergency_stop,
         )
         reply = self._call(encode(request))
         if not reply.ok:
@@ -423,6 +428,7 @@ class ExecutiveHost:
             hand_age=math.inf if request.hand_age is None else request.hand_age,
             hand_speed=request.hand_speed,
             arms={arm: ArmReading(sep, speed) for arm, (sep, speed) in request.readings.items()},
+            emergency_stop=request.emergency_stop,
         )
         events = self.executive.tick(senses)
         self.ticks += 1

@@ -22,8 +22,9 @@ Topics (JSON payloads; the rosbridge gateway bridges the first three to pages):
 of its own, and publishes the state; the owner's loop obeys the latch
 (:class:`~cobench.robot.estop.ArmHold`), or a listener stops the arms at once
 (:func:`~cobench.robot.estop.stop_all`). :func:`install_stop_signal` makes ``SIGUSR1`` engage
-it (source ``signal``). :class:`StopMirror` is an executive's view of the owner's state, for
-an executive in another process.
+it (source ``signal``). :class:`StopMirror` is a view of the owner's state for a process
+that does not own the arms and is not told the stop by them (a lockstep executive is told it
+in each tick request instead).
 """
 
 from __future__ import annotations

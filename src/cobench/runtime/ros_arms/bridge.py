@@ -8,8 +8,10 @@ Per arm namespace (``/arm_1``), with the names and limits of a
   velocity, stamped with the simulated time (:meth:`RosArmBridge.publish_states`);
 - ``<ns>/arm_controller/joint_trajectory`` in, as a JointTrajectoryController takes it: the
   joints named in any order (all of them), points played one after another as straight
-  joint-space segments at their ``time_from_start`` (stretched to the speed limits, as the
-  simulated arm does); an empty trajectory stops and holds;
+  joint-space segments, each over its share of ``time_from_start`` stretched to the speed
+  limits as the simulated arm does (the next starts at the first step after the one before
+  has ended, so a stretched segment delays the points after it); an empty trajectory stops
+  and holds;
 - ``<ns>/gripper_controller/commands`` in: one opening per finger (the same for each).
 
 A command that names a joint the arm does not have, misses one, or goes beyond the profile's
@@ -69,6 +71,8 @@ class DrivenArm(Protocol):
     def joint_velocities(self) -> FloatArray: ...
     def fingers(self) -> tuple[FloatArray, FloatArray]: ...
     def command_joints(self, q: FloatArray, duration: float) -> None: ...
+    @property
+    def trajectory_duration(self) -> float: ...
     def command_gripper(self, width: float) -> None: ...
     def stop(self) -> None: ...
 
@@ -114,6 +118,8 @@ class RosArmBridge:
         """Commands taken from the bus (well-formed or not)."""
         self.refused: list[str] = []
         """Why each refused command was refused, oldest first."""
+        self.departures = 0
+        """Arms held because their commanding client went (played by :meth:`apply`)."""
         self._subscriptions: list[Subscription] = []
         for namespace in self._lanes:
             for kind in ("trajectory", "gripper"):
@@ -184,7 +190,8 @@ class RosArmBridge:
             if lane.segments and now >= lane.segment_end and not stopped:
                 target, duration = lane.segments.popleft()
                 lane.arm.command_joints(target, duration)
-                lane.segment_end = now + duration
+                # the segment as played: stretched to the speed limits where it had to be
+                lane.segment_end = now + lane.arm.trajectory_duration
 
     def _obey_the_stop(self) -> bool:
         """Stop every arm on a new engagement of the latch; whether the stop holds."""
@@ -204,6 +211,7 @@ class RosArmBridge:
         if kind == "gone":
             lane.segments.clear()
             lane.arm.stop()
+            self.departures += 1
             log.warning("%s: its commanding client went; holding where it is", namespace)
             return
         assert isinstance(payload, bytes)
@@ -225,7 +233,7 @@ class RosArmBridge:
         for k, (target, at) in enumerate(points):
             if k == 0:
                 lane.arm.command_joints(target, at)
-                lane.segment_end = now + at
+                lane.segment_end = now + lane.arm.trajectory_duration
             else:
                 lane.segments.append((target, at - previous))
             previous = at

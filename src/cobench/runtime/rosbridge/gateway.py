@@ -531,7 +531,10 @@ class RosbridgeGateway:
             payload = from_ros(spec.type, message["msg"])
         except MessageError as error:
             raise _Refused(f"publish to {topic}: {error}") from None
-        if not session.publish_slots.acquire(blocking=False):
+        # A reliable topic's message (an emergency stop) is never dropped for the limit, and
+        # takes no slot: a client flooding the hand's topic cannot crowd out its stop.
+        counted = not spec.reliable
+        if counted and not session.publish_slots.acquire(blocking=False):
             raise _Refused(
                 f"publish to {topic}: dropped, {self.max_pending_publishes} publishes are still "
                 "waiting for the bus",
@@ -545,12 +548,14 @@ class RosbridgeGateway:
                 log.warning("could not publish a client's message on %s: %s", topic, error)
                 self._status(session, "error", f"publish to {topic} failed: {error}", rid)
             finally:
-                session.publish_slots.release()
+                if counted:
+                    session.publish_slots.release()
 
         try:
             self._publisher.submit(publish)
         except RuntimeError:  # shut down
-            session.publish_slots.release()
+            if counted:
+                session.publish_slots.release()
             raise _Refused(f"publish to {topic}: the gateway is closing") from None
 
     # -- services -----------------------------------------------------------------------

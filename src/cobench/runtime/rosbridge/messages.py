@@ -248,7 +248,8 @@ class TopicSpec:
         type: the ROS message type clients see (``std_msgs/String``).
         reliable: never dropped: a client too slow to take these is disconnected instead
             (task tree state and events, scenario events); otherwise the topic is visual and a
-            slow client loses its oldest messages.
+            slow client loses its oldest messages. For a topic clients publish to: their
+            messages go on the bus reliably, never as a lossy stream (the emergency stop).
         family: ``name`` is a prefix; any valid topic name below it matches.
         latched: the gateway keeps the last message and gives it to each new subscriber (as a
             ROS latched / transient-local topic does), so a page opened late still sees the
@@ -327,8 +328,9 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
 
 CLIENT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/hand/command", POINT_STAMPED),
-    TopicSpec("/emergency_stop", BOOL),
-    TopicSpec("/emergency_stop/release", STRING),
+    # reliable: put on the bus without ever being dropped (a stop is never lossy)
+    TopicSpec("/emergency_stop", BOOL, reliable=True),
+    TopicSpec("/emergency_stop/release", STRING, reliable=True),
 )
 """The topics clients may publish to: the virtual hand, dragged in the browser, and the
 emergency stop, engaged and released (by a person's name) from the pages."""

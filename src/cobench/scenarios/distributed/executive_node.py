@@ -2,14 +2,13 @@
 bus, stepped by the simulator node, and the publisher of its decisions.
 
 It publishes the executive's heartbeat (``/executive/heartbeat``, 10 Hz, while the process
-lives) for whoever owns arms and watches it, and mirrors the arm owner's emergency stop
-(``/emergency_stop/state``): while it is engaged every tick is made with
-``Senses.emergency_stop``, so the executive holds its executions and decides nothing (the
-simulator holds the arms whatever the executive sends)."""
+lives) for whoever owns arms and watches it. The simulator owns the arms' emergency stop; each
+tick request says whether it holds (``TickRequest.emergency_stop``), and the tick is made
+with ``Senses.emergency_stop`` then, so the executive holds its executions and decides nothing
+at that very tick (the simulator holds the arms whatever the executive sends)."""
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 from collections.abc import Mapping
 from pathlib import Path
@@ -27,8 +26,7 @@ from cobench.runtime.distributed import (
     check_same_manager,
     manager_version,
 )
-from cobench.runtime.executive import Senses
-from cobench.runtime.executive.emergency import HeartbeatThread, StopMirror
+from cobench.runtime.executive.emergency import HeartbeatThread
 from cobench.runtime.identity import ServerVerifier
 from cobench.runtime.nodes.hand_history import fetch_hand_history
 from cobench.runtime.nodes.messages import (
@@ -100,23 +98,12 @@ def _serve_executive(
     feed = None if config.policy is Policy.RANDOM else ForceFeed(bus, HUMAN, journal=journaled)
     if feed is not None:
         opened.append(feed)
-    mirror = StopMirror(bus)  # on the bus itself: a stop is no answer to journal
-    opened.append(mirror)
     opened.append(HeartbeatThread(bus).start())
 
     def build(arms: Mapping[str, RemoteArm], world: dict[str, Any]) -> Any:
-        executive = robot_executive(
+        return robot_executive(
             config, tree, plans, arms, SnapshotWorld(world), lambda: world_state(world)
         )
-        tick = executive.tick
-
-        def tick_obeying(senses: Senses) -> Any:
-            if mirror.engaged and not senses.emergency_stop:
-                senses = dataclasses.replace(senses, emergency_stop=True)
-            return tick(senses)
-
-        executive.tick = tick_obeying  # type: ignore[method-assign]
-        return executive
 
     host = ExecutiveHost(
         bus,
