@@ -372,16 +372,19 @@ def test_a_touch_drag_publishes_the_hand_at_most_30_hz(
 
 
 @pytest.mark.slow
-def test_the_workbench_draws_new_state_at_20_hz_or_more(
+def test_the_workbench_draws_every_new_state_it_is_sent(
     start_demo: DemoFactory, open_tab: OpenTab, tmp_path: Path
 ) -> None:
     # measured without the Kinect's renders (about 50 ms each, once a second, on the loop's
     # thread), which a 2-core CI machine running the browser too cannot always absorb
     server = start_demo(mode="peer", human="scripted", kinect=False)
+    sent: list[float] = []
+    server.bus.subscribe("/workbench/state", lambda payload: sent.append(time.monotonic()))
     tab = open_tab(server.url + "workbench")
     page = tab.page
     wait_connected(tab)
     page.wait_for_function("() => window.cobench?.stats?.stateFrames > 10", timeout=15_000)
+    before, started = len(sent), time.monotonic()
     rates = page.evaluate(
         """async () => {
             const s = window.cobench.stats;
@@ -391,7 +394,11 @@ def test_the_workbench_draws_new_state_at_20_hz_or_more(
             return {fps: (s.frames - frames) / seconds, state: (s.stateFrames - states) / seconds};
         }"""
     )
+    published = (len(sent) - before) / (time.monotonic() - started)
     tab.screenshot("workbench-live", tmp_path)
-    assert rates["state"] >= 20, rates
+    # 25 Hz nominal, fewer on a loaded machine: the page keeps up with what is sent, whatever
+    # the rate (the page's window lies inside the publisher's, so it may see a little more)
+    assert published > 5, published
+    assert rates["state"] >= 0.8 * published, (rates, published)
     assert rates["fps"] >= 20, rates
     assert tab.errors == []

@@ -111,6 +111,8 @@ class RealSenseSource:
             self._pipeline.stop()
             raise
         self._last_frame = -1
+        self._depth: Any = None
+        self._colour: Any = None
         self._closed = False
 
     def _configure(self, profile: Any) -> None:
@@ -148,10 +150,20 @@ class RealSenseSource:
         return bool(self._playback.current_status() == self._rs.playback_status.stopped)
 
     def _cloud(self, frames: Any) -> PointCloud | None:
-        """The frame set's cloud; None if it lacks a stream, pairs frames taken apart, or
-        repeats the last depth frame (a recording's frame sets do)."""
+        """The cloud of the newest depth and colour frames, each the newest of its stream in
+        this or an earlier frame set: None while they were taken apart, or when the depth
+        frame is the last one's (a recording's frame sets repeat frames). The SDK's syncer
+        may hand a stream's frame over in a set of its own, or beside the other stream's
+        previous frame, on a loaded machine: pairing across sets keeps every frame."""
         depth, colour = frames.get_depth_frame(), frames.get_color_frame()
-        if not depth or not colour:
+        if depth:
+            depth.keep()  # beyond this frame set's life: the SDK reuses its frames otherwise
+            self._depth = depth
+        if colour:
+            colour.keep()
+            self._colour = colour
+        depth, colour = self._depth, self._colour
+        if depth is None or colour is None:
             return None
         if abs(depth.get_timestamp() - colour.get_timestamp()) > self._half_frame_ms:
             return None
@@ -176,4 +188,5 @@ class RealSenseSource:
         """Stop the pipeline (once)."""
         if not self._closed:
             self._closed = True
+            self._depth = self._colour = None  # frames kept go back to the SDK first
             self._pipeline.stop()
