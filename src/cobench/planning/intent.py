@@ -21,7 +21,7 @@ params.switch_rate``. Everything is a pure function of its arguments: no clock, 
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -192,6 +192,84 @@ def brier_score(belief: IntentBelief, truth: str) -> float:
     return float(
         sum((p - (1.0 if name == truth else 0.0)) ** 2 for name, p in belief.probabilities.items())
     )
+
+
+class IntentTracker:
+    """One person's belief followed over time: the hand samples a sensor delivers and the
+    person's force on each goal in, a new :class:`IntentBelief` out every ``period`` seconds.
+
+    What the robot's planner, a planner node and a page's bars all share: the velocity comes
+    from the last two samples (a sample no newer than the last is ignored), and an update is
+    made at most every ``period`` s of the time given (explicit; no clock is read). Nothing
+    but the arguments is read, so a replay of the same inputs gives the same beliefs.
+    """
+
+    def __init__(self, params: IntentParams | None = None, period: float = 0.05) -> None:
+        if not (is_finite_real(period) and period > 0):
+            raise ValueError(f"period must be a finite number of seconds > 0, got {period!r}")
+        self.params = IntentParams() if params is None else params
+        self.period = float(period)
+        self.belief: IntentBelief | None = None
+        """The latest belief (None before the first update)."""
+        self.at: float | None = None
+        """When the latest update was due (s)."""
+        self._sample: tuple[float, FloatArray] | None = None
+        self._velocity = np.zeros(2)
+
+    def due(self, t: float) -> bool:
+        """Whether an update at ``t`` is due (the first one always is)."""
+        return self.at is None or t - self.at >= self.period - 1e-9
+
+    def update(
+        self,
+        t: float,
+        sample: tuple[float, ArrayLike] | None,
+        goals: Mapping[str, ArrayLike],
+        force: Callable[[FloatArray], ArrayLike],
+    ) -> IntentBelief | None:
+        """The belief at ``t`` given the newest hand ``sample`` (stamp, position; one no newer
+        than the last counts as that last one), the
+        ``goals`` (name -> (K, 2) points where it works) and the person's ``force`` (points
+        -> values in [0, 1]); None (and nothing changes but the time) without a sample or a
+        goal. Call it when :meth:`due`; an earlier call still updates over the shorter time."""
+        if not is_finite_real(t):
+            raise ValueError(f"t must be a finite number of seconds, got {t!r}")
+        dt = 0.0 if self.at is None else max(0.0, t - self.at)
+        self.at = float(t)
+        if sample is None or not goals:
+            return None
+        hand = self._track(sample)
+        evidence = {}
+        for name, points in goals.items():
+            places = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
+            value = float(np.max(np.clip(np.asarray(force(places), dtype=np.float64), 0, 1)))
+            evidence[name] = goal_evidence(hand, self._velocity, places, value)
+        belief = self.belief or IntentBelief.uniform(list(goals))
+        self.belief = update_belief(belief, evidence, dt, self.params)
+        return self.belief
+
+    def _track(self, sample: tuple[float, ArrayLike]) -> FloatArray:
+        """Where the hand is (table plane): the newest sample's position, ``sample`` unless
+        it is no newer than the last one (a late one); its velocity from the last two."""
+        previous = self._sample
+        stamp, position = float(sample[0]), np.asarray(sample[1], dtype=np.float64)
+        if previous is not None and stamp <= previous[0]:
+            return previous[1][:2]
+        if previous is not None:
+            self._velocity = (position[:2] - previous[1][:2]) / (stamp - previous[0])
+        self._sample = (stamp, position)
+        return position[:2]
+
+
+def belief_message(t: float, agent: str, belief: IntentBelief) -> dict[str, object]:
+    """``belief`` as the bus carries it: ``{"t", "agent", "probabilities", "most_likely"}``
+    (probabilities rounded to 4 places; ``none`` is :data:`NO_GOAL`)."""
+    return {
+        "t": float(t),
+        "agent": agent,
+        "probabilities": {name: round(p, 4) for name, p in belief.probabilities.items()},
+        "most_likely": belief.most_likely,
+    }
 
 
 def _hypotheses(goals: tuple[str, ...] | list[str]) -> tuple[str, ...]:

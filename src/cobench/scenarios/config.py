@@ -82,9 +82,10 @@ class Policy(StrEnum):
     without being shown)."""
 
     INTENT = "intent"
-    """Beyond the paper, peer mode only: the paper's planner told the probability that the
-    person heads for each role, from a Bayesian filter over their hand's motion and social
-    force (``cobench.planning.intent``), instead of reading the force itself."""
+    """Beyond the paper, peer and student mode: the paper's planner told the probability that
+    the person heads for each role (peer) or means each ready next step (student), from a
+    Bayesian filter over their hand's motion and social force (``cobench.planning.intent``),
+    instead of reading the force itself."""
 
 
 INSTRUCTOR_ONLY: frozenset[Policy] = frozenset({Policy.FULL_DEMO, Policy.NO_DEMO})
@@ -92,7 +93,7 @@ INSTRUCTOR_ONLY: frozenset[Policy] = frozenset({Policy.FULL_DEMO, Policy.NO_DEMO
 
 
 EXTENSIONS: Mapping[Policy, frozenset[Mode]] = MappingProxyType(
-    {Policy.INTENT: frozenset({Mode.PEER})}
+    {Policy.INTENT: frozenset({Mode.PEER, Mode.STUDENT})}
 )
 """The policies that go beyond the paper, with the modes they exist in: measured against the
 paper's planner in studies of their own, not among the baselines."""

@@ -3,7 +3,7 @@ metrics are (the hooks :class:`~cobench.scenarios.episode.Episode` calls)."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from cobench.planning.intent import NO_GOAL
@@ -34,6 +34,17 @@ class StudentScenario(ScenarioHooks):
     def learned_order(self, episode: Episode) -> tuple[str, ...]:
         return tuple(episode.robot.done_order)
 
+    def after_step(self, episode: Episode, t: float) -> None:
+        """Under the intent policy: note the instructor's true meaning beside each new belief:
+        while they gesture, the step they point at; else none (a hand that rests or waits for
+        the arms points at nothing)."""
+        person = episode.human
+        if isinstance(person, Instructor):
+            note_truths(episode, lambda: _pointed_at(episode, person))
+
+    def intent(self, episode: Episode) -> dict[str, Any]:
+        return intent_calibration(episode)
+
     def person(self, episode: Episode) -> dict[str, Any]:
         person = episode.human
         if not isinstance(person, Instructor) or person.order is None:
@@ -55,18 +66,12 @@ class PeerScenario(ScenarioHooks):
         """Under the intent policy: note the partner's true role beside each new belief of
         the robot's (for the measurement only; the robot never sees it). A role that is not
         among the belief's goals (the person claimed it) counts as heading for none."""
-        cue, person = episode.robot_input, episode.human
-        if not isinstance(cue, IntentInput) or not isinstance(person, Partner):
-            return
-        for _, belief in cue.beliefs[len(cue.truths) :]:
-            cue.truths.append(person.role if person.role in belief.probabilities else NO_GOAL)
+        person = episode.human
+        if isinstance(person, Partner):
+            note_truths(episode, lambda: person.role)
 
     def intent(self, episode: Episode) -> dict[str, Any]:
-        cue = episode.robot_input
-        if not isinstance(cue, IntentInput):
-            return {}
-        beliefs = [belief for _, belief in cue.beliefs]
-        return score_beliefs(list(zip(beliefs, cue.truths, strict=False)))
+        return intent_calibration(episode)
 
     def person(self, episode: Episode) -> dict[str, Any]:
         person = episode.human
@@ -110,6 +115,33 @@ class InstructorScenario(ScenarioHooks):
         return all(
             snapshot_node(snapshot, node)["status"] == Status.DONE.value for node in episode.lessons
         )
+
+
+def note_truths(episode: Episode, truth: Callable[[], str | None]) -> None:
+    """Under the intent policy, write the person's true goal (``truth()``, read from the
+    simulated person for the measurement only) beside each belief formed since the last
+    call; a goal the belief does not hold counts as :data:`NO_GOAL`."""
+    cue = episode.robot_input
+    if not isinstance(cue, IntentInput):
+        return
+    for _, belief in cue.beliefs[len(cue.truths) :]:
+        goal = truth()
+        cue.truths.append(goal if goal is not None and goal in belief.probabilities else NO_GOAL)
+
+
+def intent_calibration(episode: Episode) -> dict[str, Any]:
+    """The calibration of the intent policy's beliefs against the truths noted beside them
+    (``score_beliefs``); empty under any other policy."""
+    cue = episode.robot_input
+    if not isinstance(cue, IntentInput):
+        return {}
+    beliefs = [belief for _, belief in cue.beliefs]
+    return score_beliefs(list(zip(beliefs, cue.truths, strict=False)))
+
+
+def _pointed_at(episode: Episode, person: Instructor) -> str | None:
+    """The step the instructor points at now, None when not gesturing."""
+    return person.step if person.state == "gesturing" else None
 
 
 def guided_fraction(events: Sequence[Mapping[str, Any]]) -> float | None:

@@ -15,14 +15,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cobench.planning import ForceFn, other_agents_force
-from cobench.planning.intent import (
-    IntentBelief,
-    IntentParams,
-    brier_score,
-    goal_evidence,
-    update_belief,
-)
+from cobench.planning import ForceFn, Mode, other_agents_force, read_task_view
+from cobench.planning.intent import IntentBelief, IntentParams, IntentTracker, brier_score
 from cobench.runtime.executive import zero_force
 from cobench.scenarios.robot import CUE_PERIOD, ROBOT
 from cobench.tasks import Status, snapshot_node
@@ -34,63 +28,67 @@ CALIBRATION_BINS = 10
 """Equal-width probability bins of the reliability table."""
 
 
+ACT_PROBABILITY = 0.6
+"""Student mode: the belief at which the robot takes a role's next step as meant. Below it the
+step is told no force at all, so the student waits for guidance; at it and above, P itself
+(above the planner's ``min_force``), so the student starts it."""
+
+
 class IntentInput:
-    """The robot's input under the intent policy: ``(zero_force, told)`` with ``told`` =
-    each undone skill node -> P(the person heads for its role)."""
+    """The robot's input under the intent policy: ``(zero_force, told)``.
+
+    - peer: the goals are the roles the robot could still take, each with the places of its
+      undone skills; ``told`` = each undone skill node -> P(the person heads for its role);
+    - student: the goals are the steps that could start now (each role's next one, its
+      preconditions done), each with its places (where an instructor would point); ``told`` =
+      each such step -> P(the instructor means it) once P is at least
+      :data:`ACT_PROBABILITY`, else 0. A step is its own hypothesis, so the belief a role's
+      last step earned does not pass to the role's next one.
+    """
 
     def __init__(self, episode: Episode, params: IntentParams | None = None) -> None:
         self._episode = episode
-        self.params = IntentParams() if params is None else params
+        self._student = episode.config.mode is Mode.STUDENT
+        self.tracker = IntentTracker(params, period=CUE_PERIOD)
+        """The filter over the hand's history (its latest belief is ``tracker.belief``)."""
         self.beliefs: list[tuple[float, IntentBelief]] = []
         """Every belief, with its time: what the measurement scores."""
         self.truths: list[str] = []
         """The person's true goal when each belief was formed, written by the scenario's
         measurement (never read here: the robot does not see it)."""
-        self._belief: IntentBelief | None = None
-        self._at: float | None = None
         self._told: Mapping[str, float] = {}
-        self._sample: tuple[float, np.ndarray] | None = None
-        self._velocity = np.zeros(2)
+
+    @property
+    def params(self) -> IntentParams:
+        """The filter's model."""
+        return self.tracker.params
 
     def __call__(self, t: float) -> tuple[ForceFn, Mapping[str, float] | None]:
-        if self._at is None or t - self._at >= CUE_PERIOD - 1e-9:
+        if self.tracker.due(t):
             self._update(t)
         return zero_force, self._told
 
     def _update(self, t: float) -> None:
         episode = self._episode
-        sample = episode.last_sample
-        dt = 0.0 if self._at is None else t - self._at
-        self._at = t
-        roles = self._undone_by_role()
-        goals = self._goals(roles)
-        if sample is None or not goals:
-            return
-        self._track(sample)
+        goals = self._goal_nodes()
         force = other_agents_force(episode.field, ROBOT, now=t)
-        hand = sample[1][:2]
-        evidence = {
-            role: goal_evidence(hand, self._velocity, points, float(np.max(force(points))))
-            for role, points in goals.items()
-        }
-        belief = self._belief or IntentBelief.uniform(list(goals))
-        self._belief = update_belief(belief, evidence, dt, self.params)
-        self.beliefs.append((t, self._belief))
+        belief = self.tracker.update(t, episode.last_sample, self._goals(goals), force)
+        if belief is None:
+            return
+        self.beliefs.append((t, belief))
+        told = _acting if self._student else float
         self._told = {
-            node: self._belief.of(role) for role, members in roles.items() for node in members
+            node: told(belief.of(goal)) for goal, members in goals.items() for node in members
         }
 
-    def _track(self, sample: tuple[float, np.ndarray]) -> None:
-        """The hand's velocity in the table plane from the last two samples delivered."""
-        previous = self._sample
-        if previous is not None and sample[0] > previous[0]:
-            self._velocity = (sample[1][:2] - previous[1][:2]) / (sample[0] - previous[0])
-        self._sample = sample
-
-    def _undone_by_role(self) -> dict[str, list[str]]:
-        """The roles the robot could still take -> their skill nodes not done yet."""
+    def _goal_nodes(self) -> dict[str, list[str]]:
+        """Each goal -> the skill nodes told its probability: the roles the robot could still
+        take -> their skill nodes not done yet (peer); the steps that could start now -> that
+        step (student)."""
         episode = self._episode
         snapshot = episode.snapshot()
+        if self._student:
+            return _ready_next_steps(snapshot)
         roles: dict[str, list[str]] = {}
         for node, plan in episode.plans.items():
             if Status(snapshot_node(snapshot, node)["status"]) is Status.DONE:
@@ -100,16 +98,34 @@ class IntentInput:
             roles.setdefault(plan.role, []).append(node)
         return roles
 
-    def _goals(self, roles: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
-        """Each of ``roles`` (role -> its undone skill nodes) -> where those skills work
-        (K, 2); a role none of whose skills has a place is left out."""
+    def _goals(self, goals: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
+        """Each of ``goals`` (goal -> its skill nodes) -> where those skills work (K, 2); a
+        goal none of whose skills has a place is left out."""
         regions = self._episode.regions
-        goals = {}
-        for role, nodes in roles.items():
+        places = {}
+        for goal, nodes in goals.items():
             points = [p for p in (regions(node)[:, :2] for node in nodes) if len(p)]
             if points:
-                goals[role] = np.concatenate(points)
-        return goals
+                places[goal] = np.concatenate(points)
+        return places
+
+
+def _acting(p: float) -> float:
+    return p if p >= ACT_PROBABILITY else 0.0
+
+
+def _ready_next_steps(snapshot: Mapping[str, Any]) -> dict[str, list[str]]:
+    """Each step an instructor could mean now (the next unfinished step of a role nobody but
+    the robot holds, its preconditions done) -> [that step]."""
+    view = read_task_view(snapshot)
+    steps: dict[str, list[str]] = {}
+    for role in view.roles:
+        if role.done or not role.owners <= {ROBOT}:
+            continue
+        following = role.next_skills(1)
+        if following and view.ready(following[0]):
+            steps[following[0].id] = [following[0].id]
+    return steps
 
 
 def score_beliefs(beliefs: Sequence[tuple[IntentBelief, str]]) -> dict[str, Any]:
@@ -142,4 +158,4 @@ def score_beliefs(beliefs: Sequence[tuple[IntentBelief, str]]) -> dict[str, Any]
     return {"brier": float(np.mean(scores)) if scores else None, "bins": bins}
 
 
-__all__ = ["IntentInput", "score_beliefs"]
+__all__ = ["ACT_PROBABILITY", "IntentInput", "score_beliefs"]

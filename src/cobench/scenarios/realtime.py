@@ -10,6 +10,11 @@ times real time), and publishes what the UI shows
 - ``/social_force/human`` (25 Hz, lossy): the hand's ellipse (``Ellipse.to_dict()``);
 - ``/hand/position`` (30 Hz, lossy): the hand samples the robot receives (PointStamped);
 - ``/planner/decision`` (each decision, lossy): ``Decision.to_dict()``;
+- ``/intent/human`` (peer and student mode, each new belief, about every 50 ms of simulated
+  time, lossy): the robot's belief about which role the person heads for, or whose next step
+  the instructor points at (``belief_message``). Under the intent policy it is the belief the
+  planner is told; under any other a monitor forms the same belief from the same perceptions
+  without telling the planner anything;
 - ``/scenario/events`` (each event, reliable): the episode's events;
 - ``/kinect/points`` (1 Hz, lossy): the virtual Kinect's cloud, downsampled, from above
   (rendered on the loop's thread: about 50 ms a frame, so the loop catches up after it).
@@ -31,7 +36,8 @@ stepped by the same loop, so an executive that stalls stalls the arms with it, a
 Publishing never waits for a subscriber: the bus callbacks of the web gateway only enqueue.
 With ``record``, every topic also goes to an MCAP file (``McapRecorder``; the visual streams
 may be dropped from if the writer falls behind, nothing else is), and each decision comes with
-its ``/planner/observation`` for ``cobench replay``.
+its ``/planner/observation`` for ``cobench replay``. Once the episode has ended its final state
+(and its last belief) is published again every 0.2 s, for pages that join late.
 """
 
 from __future__ import annotations
@@ -44,8 +50,10 @@ from pathlib import Path
 from typing import Any
 
 from cobench.planning import Mode
+from cobench.planning.intent import IntentBelief
 from cobench.robot.estop import EStopLatch, EStopTransition
 from cobench.runtime.bus import Bus, Subscription
+from cobench.runtime.clock import stamp_seconds
 from cobench.runtime.codec import MessageError, decode
 from cobench.runtime.executive.emergency import EmergencyStopNode, HeartbeatPublisher
 from cobench.runtime.nodes.messages import HAND_TOPIC
@@ -56,6 +64,7 @@ from cobench.runtime.recording.publisher import (
     KINECT_POINTS,
     STATE_PERIOD,
     EpisodePublisher,
+    publish_belief,
 )
 from cobench.runtime.recording.topics import (
     DECISION_TOPIC,
@@ -63,6 +72,7 @@ from cobench.runtime.recording.topics import (
     EVENTS_TOPIC,
     FORCE_TOPIC,
     HAND_COMMAND_TOPIC,
+    INTENT_TOPIC,
     KINECT_TOPIC,
     OBSERVATION_TOPIC,
     WORKBENCH_TOPIC,
@@ -76,7 +86,8 @@ from cobench.scenarios.config import (
     ScenarioResult,
 )
 from cobench.scenarios.episode import Episode
-from cobench.scenarios.robot import TASK
+from cobench.scenarios.intent import IntentInput
+from cobench.scenarios.robot import ROBOT, TASK
 from cobench.scene import layout
 
 __all__ = [
@@ -85,6 +96,7 @@ __all__ = [
     "FORCE_TOPIC",
     "HAND_COMMAND_TOPIC",
     "HAND_TOPIC",
+    "INTENT_TOPIC",
     "KINECT_PERIOD",
     "KINECT_POINTS",
     "KINECT_TOPIC",
@@ -98,6 +110,9 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+INFERRED_MODES = frozenset({Mode.PEER, Mode.STUDENT})
+"""The modes whose robot infers the person's goal (``cobench.scenarios.intent``)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,6 +219,11 @@ class RealTimeEpisode:
             kinect=options.kinect,
             observations=record is not None,
         )
+        self.intent: IntentInput | None = self._intent_input()
+        """Peer and student mode: where the belief on ``/intent/human`` comes from (the
+        robot's own input under the intent policy, else a monitor); ``None``: no belief is
+        published."""
+        self._published: IntentBelief | None = None
         self.estop_node = EmergencyStopNode(bus, self.estop, owner="demo", watch_heartbeat=False)
         self.heartbeat = HeartbeatPublisher(bus)
         self._stop = threading.Event()
@@ -214,6 +234,8 @@ class RealTimeEpisode:
 
     def _recorder(self, path: Path, config: ScenarioConfig) -> McapRecorder:
         topics = [*EPISODE_TOPICS, HAND_COMMAND_TOPIC]
+        if Mode(self.options.mode) in INFERRED_MODES:
+            topics.append(INTENT_TOPIC)
         if self.options.kinect:
             topics.append(KINECT_TOPIC)
 
@@ -304,6 +326,7 @@ class RealTimeEpisode:
                 self.on_result(result)
             while not self._stop.is_set():
                 self.publisher.publish(force=True)
+                self._publish_belief(again=True)
                 self._stop.wait(0.2)
         except BaseException as error:  # report it; the web page shows the last state
             log.exception("the real-time episode stopped")
@@ -314,6 +337,43 @@ class RealTimeEpisode:
         episode = self.episode
         if going and episode.bench.time >= episode.spec.robot_start:
             self.heartbeat.beat()  # after the robot's ticks: its first, slow one, is behind
+        self._update_belief()
+        self._publish_belief()
+
+    # -- the intent belief ----------------------------------------------------------------
+
+    def _intent_input(self) -> IntentInput | None:
+        """The source of the published belief: the episode's own input under the intent
+        policy (the belief the planner is told), else a monitor of its own; None in
+        instructor mode (the robot leads: there is no goal of the person's to infer)."""
+        episode = self.episode
+        if episode.config.mode not in INFERRED_MODES:
+            return None
+        if isinstance(episode.robot_input, IntentInput):
+            return episode.robot_input
+        return IntentInput(episode)
+
+    def _update_belief(self) -> None:
+        """Step the monitor, if the belief is one: from the time the robot starts, as the
+        intent policy's input is. It reads only what the robot perceives (the hand samples,
+        the force field, the task tree, where the skills work) and writes only itself, so the
+        episode plays the same with it or without it."""
+        intent, episode = self.intent, self.episode
+        if intent is None or intent is episode.robot_input:
+            return  # none, or stepped by the episode itself
+        t = stamp_seconds(episode.bench.time)  # the time the episode's own input is given
+        if t >= episode.spec.robot_start:
+            intent(t)
+
+    def _publish_belief(self, *, again: bool = False) -> None:
+        """Publish the newest belief once it is formed (``again``: the last one, again)."""
+        intent = self.intent
+        if intent is None or not intent.beliefs:
+            return
+        at, belief = intent.beliefs[-1]
+        if belief is not self._published or again:
+            self._published = belief
+            publish_belief(self.bus, at, ROBOT, belief)
 
     def workbench_state(self) -> dict[str, Any]:
         """What the live workbench page draws, now."""

@@ -168,11 +168,12 @@ STUDIES: Mapping[str, Study] = {
         ),
         Study(
             "intent",
-            "Beyond the paper: the peer told the person's intent by a Bayesian filter over "
-            "their hand's motion and force, against the paper's planner, the hand's distance "
-            "alone and the oracle",
+            "Beyond the paper: the peer and the student told the person's intent by a "
+            "Bayesian filter over their hand's motion and force, against the paper's planner, "
+            "the hand's distance alone and the oracle",
             tuple(
-                Cell(Mode.PEER, policy)
+                Cell(mode, policy)
+                for mode in (Mode.PEER, Mode.STUDENT)
                 for policy in (Policy.SOCIAL, Policy.INTENT, Policy.PROXIMITY, Policy.ORACLE)
             ),
         ),

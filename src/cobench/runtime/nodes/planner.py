@@ -9,6 +9,14 @@ the stamp of the hand sample that caused it), and with everything it was made fr
 samples of the force window included) on ``/planner/observation``, so ``cobench replay`` makes
 a recorded live system's decisions again, as a simulated one's.
 
+In peer mode it also infers which role the person is heading for (an
+:class:`~cobench.planning.intent.IntentTracker`, updated at most every 50 ms of sample time,
+after a fresh sample): the goals are the roles the agent could still take (not done, no step of
+them held by another agent), each with the keyframe points of its unfinished skill nodes, and
+the evidence is the hand's motion and the person's social force on them. Each belief goes out
+on ``/intent/human`` (``belief_message``, its ``agent`` the deciding agent). It is published
+only, never fed to the decisions.
+
 The node does not act: it is the decision half of a cooperative executive, for a robot (or a
 test, or a benchmark) that carries decisions out elsewhere. What the agent holds comes from the
 snapshot (the role it owns; ``executing`` while one of its skills is active); ``role`` makes it
@@ -50,6 +58,7 @@ from cobench.planning import (
     other_agents_force,
     read_task_view,
 )
+from cobench.planning.intent import IntentTracker
 from cobench.runtime.bus import (
     Bus,
     BusClosedError,
@@ -62,6 +71,7 @@ from cobench.runtime.identity import ServerVerifier, subscribe_verified
 from cobench.runtime.names import check_name
 from cobench.runtime.nodes.messages import HAND_TOPIC, HandPosition, decode_hand_position
 from cobench.runtime.recording.observation import HandWindows, publish_decision
+from cobench.runtime.recording.publisher import publish_belief
 from cobench.runtime.tasktree.manager import GET, STATE
 from cobench.runtime.tasktree.messages import GetRequest
 from cobench.socialforce import SocialForceField, SocialForceParams
@@ -69,8 +79,6 @@ from cobench.socialforce import SocialForceField, SocialForceParams
 log = logging.getLogger(__name__)
 
 FloatArray = NDArray[np.float64]
-
-"""Where each decision goes (``Decision.to_dict()``)."""
 
 STATUS_TOPIC = "/planner/status"
 """Where the hand stream's staleness goes (``{"agent", "stale", "t", "age"}``)."""
@@ -90,6 +98,10 @@ simulation): the force estimate starts over. A smaller step back is dropped."""
 
 MOVED = 1e-3
 """A block that moved less than this (m) keeps the cached keyframe positions."""
+
+INTENT_PERIOD = 0.05
+"""Seconds of sample time between updates of the intent belief (the planner's decision period
+in a simulated episode, as the intent policy updates it)."""
 
 KeyframeFn = Callable[[Mapping[str, FloatArray]], dict[str, FloatArray]]
 """``block positions -> {skill node: (K, 2) keyframe positions}`` (the table plane)."""
@@ -253,6 +265,13 @@ class PlannerNode:
         """Messages dropped as malformed or out of order."""
         self.last: Decision | None = None
         """The last decision published."""
+        self.intent: IntentTracker | None = (
+            IntentTracker(period=INTENT_PERIOD) if self.planner.mode is Mode.PEER else None
+        )
+        """Peer mode: the belief about which role the person heads for (``intent.belief``);
+        ``None`` in the other modes, which publish none."""
+        self.beliefs = 0
+        """Beliefs published on ``/intent/human`` so far."""
 
     # -- lifecycle --------------------------------------------------------------------------
 
@@ -452,6 +471,7 @@ class PlannerNode:
             latest = self._feed(samples)
             if latest is not None and not stale:
                 self._decide(latest)
+                self._infer(latest)
 
     def _mark_stale(self, stale: bool, now: float, t: float | None) -> dict[str, Any] | None:
         """The status message if the stream's staleness changes to ``stale``, else None;
@@ -479,6 +499,8 @@ class PlannerNode:
                     continue
                 self.field = SocialForceField(self.field.params)  # the clock restarted
                 self.windows = HandWindows(self.field.params)
+                if self.intent is not None:
+                    self.intent = IntentTracker(self.intent.params, self.intent.period)
             self._last_t = sample.t
             if not sample.stale and sample.confidence > 0:
                 xy = [sample.point.x, sample.point.y]
@@ -489,14 +511,22 @@ class PlannerNode:
             kept = sample
         return kept
 
-    def _observation(self, sample: HandPosition) -> Observation | None:
+    def _current(self) -> tuple[dict[str, Any], dict[str, FloatArray]] | None:
+        """The newest snapshot and every skill node's keyframe points where the blocks are
+        now (worked out again only after a block moved); None before the first snapshot."""
         with self._cond:
             snapshot = self._snapshot
             if snapshot is None or self._keyframe_fn is None:
                 return None
             if self._keyframes is None:
                 self._keyframes = self._keyframe_fn(dict(self._blocks))
-            keyframes = self._keyframes
+            return snapshot, self._keyframes
+
+    def _observation(self, sample: HandPosition) -> Observation | None:
+        current = self._current()
+        if current is None:
+            return None
+        snapshot, keyframes = current
         unfinished = set(_unfinished_leaves(snapshot["root"]))
         held = self._held(snapshot)
         if held != self._halted_role:
@@ -552,6 +582,46 @@ class PlannerNode:
         publish_decision(self.bus, observation, decision, force)
         self.decisions += 1
         self.last = decision
+
+    def _infer(self, sample: HandPosition) -> None:
+        """Peer mode: update the intent belief with a fresh ``sample`` when an update is due
+        (at most every :data:`INTENT_PERIOD` s of sample time) and publish it."""
+        tracker = self.intent
+        if tracker is None or sample.stale or sample.confidence <= 0 or not tracker.due(sample.t):
+            return
+        current = self._current()
+        if current is None:
+            return  # no task tree yet: no goals
+        goals = self._goals(*current)
+        force = other_agents_force(self.field, self.agent, now=sample.t)
+        hand = (sample.t, np.array([sample.point.x, sample.point.y]))
+        try:
+            belief = tracker.update(sample.t, hand, goals, force)
+        except ValueError as error:  # a role named like the no-goal hypothesis
+            log.warning("planner: no intent belief on this snapshot: %s", error)
+            return
+        if belief is not None:
+            publish_belief(self.bus, sample.t, self.agent, belief)
+            self.beliefs += 1
+
+    def _goals(
+        self, snapshot: Mapping[str, Any], keyframes: Mapping[str, FloatArray]
+    ) -> dict[str, FloatArray]:
+        """The roles this agent could still take (not done, no step of them held by another
+        agent) -> the keyframe points (K, 2) of their unfinished skill nodes; a role with no
+        such point is no goal."""
+        goals: dict[str, FloatArray] = {}
+        for entry in snapshot["root"]["children"]:
+            if entry.get("status") == "done" or _owners(entry) - {self.agent}:
+                continue
+            points = [
+                keyframes[node]
+                for node in _unfinished_leaves(entry)
+                if node in keyframes and len(keyframes[node])
+            ]
+            if points:
+                goals[str(entry["id"])] = np.concatenate(points)
+        return goals
 
 
 def _owners(node: Mapping[str, Any]) -> set[str]:

@@ -35,6 +35,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from cobench.planning import Decision, Observation
+from cobench.planning.intent import IntentBelief, belief_message
 from cobench.runtime.bus import Bus
 from cobench.runtime.codec import encode
 from cobench.runtime.executive import CooperativeExecutive, zero_force
@@ -58,6 +59,7 @@ from cobench.runtime.recording.topics import (
     EVENTS_TOPIC,
     FORCE_MARKER_TOPIC,
     FORCE_TOPIC,
+    INTENT_TOPIC,
     JOINT_STATES_TOPIC,
     KINECT_TOPIC,
     TASK_TREE_MSG_TOPIC,
@@ -91,6 +93,13 @@ def force_record(observation: Observation, windows: HandWindows) -> dict[str, An
     if isinstance(observation.force, ProximityForce):
         return {"kind": "proximity", **observation.force.to_dict()}
     return windows.force_record(observation.t, exclude=(observation.agent,))
+
+
+def publish_belief(bus: Bus, t: float, agent: str, belief: IntentBelief) -> None:
+    """Publish ``agent``'s ``belief`` about where the person heads, formed at ``t`` (s), on
+    ``/intent/human`` (``belief_message``; lossy: it is for the screens). The demo and the
+    planner node both publish it through here, so the pages read one shape."""
+    bus.publish(INTENT_TOPIC, encode(belief_message(t, agent, belief)), lossy=True)
 
 
 class EpisodeLike(Protocol):

@@ -43,6 +43,10 @@ FORCE_MARKER_TOPIC = FORCE_TOPIC + "/marker"
 ELLIPSE_TOPIC = FORCE_TOPIC + "/ellipse"
 DECISION_MSG_TOPIC = DECISION_TOPIC + "/typed"
 TASK_TREE_MSG_TOPIC = TASK_STATE_TOPIC + "/typed"
+INTENT_TOPIC = "/intent/human"
+"""The robot's belief about which role the person heads for, in peer mode: the JSON of
+``cobench.planning.intent.belief_message`` (``{"t", "agent", "probabilities",
+"most_likely"}``), published by the demo and by the planner node with each new belief."""
 
 TYPED_TOPICS: tuple[str, ...] = (
     JOINT_STATES_TOPIC,
@@ -69,6 +73,7 @@ EPISODE_TOPICS: tuple[str, ...] = (
 
 DEFAULT_RECORD_TOPICS: tuple[str, ...] = (
     *EPISODE_TOPICS,
+    INTENT_TOPIC,
     KINECT_TOPIC,
     HAND_COMMAND_TOPIC,
     CLOCK_TOPIC,
@@ -102,11 +107,12 @@ LOSSY_TOPICS: frozenset[str] = frozenset(
         HAND_COMMAND_TOPIC,
         JOINT_STATES_TOPIC,
         TF_TOPIC,
+        INTENT_TOPIC,
     }
 )
 """Visual streams a live recorder may drop from when it falls behind (the social force's
-typed topics too, by their prefix); decisions, observations, events and task tree state are
-never dropped."""
+typed topics too, by their prefix; the intent belief, drawn as bars); decisions,
+observations, events and task tree state are never dropped."""
 
 
 def is_lossy(topic: str) -> bool:

@@ -1,8 +1,9 @@
 // The live workbench (paper Fig. 2), top-down: the table, blocks, both arms, the hand marker
 // (red square) and the social force as a particle field whose blue channel is the force,
-// with the ellipse's outline; beside it the planner's decision, its candidate scores and the
-// scenario's events. Dragging on the view (mouse or touch) publishes the virtual hand. The
-// emergency stop's strip sits above it all.
+// with the ellipse's outline; beside it the planner's decision, where the robot believes the
+// person is heading (a bar per role, or per step an instructor may point at), its candidate
+// scores and the scenario's events. Dragging on the view (mouse or touch) publishes the
+// virtual hand. The emergency stop's strip sits above it all.
 
 import { el, getJSON, parseData, start } from "./common.js";
 import { mountEmergencyStop } from "./estop.js";
@@ -16,6 +17,7 @@ const HAND_PERIOD = 1000 / 30; // ms: at most 30 hand commands a second
 const PARTICLE_SPACING = 0.015; // m between particles of the field
 const MARGIN = 0.03; // m around the hand's reach
 const MAX_EVENTS = 60;
+const NO_GOAL = "none"; // the belief's hypothesis that the person heads for no goal
 // States come in at 25 Hz but with network and scheduling jitter two may land in one frame;
 // drawing one per frame (a small jitter buffer) shows each of them, as long as fewer than
 // this many are waiting (more: the view jumps to the newest).
@@ -32,6 +34,8 @@ const stats = {
   stateMessages: 0, // /workbench/state messages received
   stateFrames: 0, // frames that drew a state not drawn before
   forceMessages: 0,
+  intentMessages: 0, // /intent/human messages drawn
+  intentIgnored: 0, // and ignored as malformed
   handCommands: 0,
   lastStateAt: null, // performance.now() of the newest state
 };
@@ -407,6 +411,49 @@ function showEvent(event) {
   while (list.children.length > MAX_EVENTS) list.lastChild.remove();
 }
 
+// -- where the person is heading ---------------------------------------------------------
+
+function isObject(value) {
+  return value !== null && typeof value === "object" && !Array.isArray(value);
+}
+
+function isProbability(value) {
+  return typeof value === "number" && Number.isFinite(value) && value >= 0 && value <= 1;
+}
+
+/**
+ * The belief an /intent/human message carries ({t, probabilities: {name: p}, most_likely}) as
+ * {t, hypotheses: [[name, p], ...] with "none" last, likely}, or null when it is not one
+ * (a field missing, a probability that is no number in [0, 1], most_likely not among them).
+ */
+function readBelief(data) {
+  if (!isObject(data) || typeof data.t !== "number" || !Number.isFinite(data.t)) return null;
+  const { probabilities, most_likely: likely } = data;
+  if (!isObject(probabilities)) return null;
+  const entries = Object.entries(probabilities);
+  if (!entries.length || !entries.every(([, p]) => isProbability(p))) return null;
+  if (typeof likely !== "string" || !Object.hasOwn(probabilities, likely)) return null;
+  const hypotheses = [...entries.filter(([n]) => n !== NO_GOAL), ...entries.filter(([n]) => n === NO_GOAL)];
+  return { t: data.t, hypotheses, likely };
+}
+
+/** One bar per hypothesis, its width the probability, the most likely one highlighted. */
+function showBelief(belief) {
+  const rows = belief.hypotheses.map(([name, p]) => {
+    const row = el("li", name === belief.likely ? "likely" : "");
+    row.dataset.hypothesis = name;
+    const track = el("span", "track");
+    const fill = el("span", "fill");
+    fill.style.width = `${100 * p}%`;
+    track.append(fill);
+    row.append(el("span", "name", name), track, el("span", "value", p.toFixed(2)));
+    return row;
+  });
+  document.getElementById("intent").replaceChildren(...rows);
+  document.getElementById("intent-empty").classList.add("hidden");
+  document.getElementById("intent-t").textContent = `at ${fmt(belief.t, 2)} s`;
+}
+
 // -- dragging the virtual hand ------------------------------------------------------------
 
 let ros = null;
@@ -518,6 +565,17 @@ ros.subscribe("/planner/decision", "std_msgs/String", (msg) => {
   if (!data) return;
   decision = data;
   showDecision();
+});
+
+ros.subscribe("/intent/human", "std_msgs/String", (msg) => {
+  const belief = readBelief(parseData(msg));
+  if (!belief) {
+    stats.intentIgnored++;
+    return;
+  }
+  window.cobench.intent = belief;
+  stats.intentMessages++;
+  showBelief(belief);
 });
 
 ros.subscribe("/scenario/events", "std_msgs/String", (msg) => {
