@@ -26,7 +26,7 @@ from cobench.apps.experiments.engine import (
     EpisodeJobError,
     run_jobs,
 )
-from cobench.scenarios.config import ScenarioConfig
+from cobench.scenarios.config import ScenarioConfig, Variation
 
 LOG = "COBENCH_TEST_ENGINE_LOG"
 DIE_ONCE = "COBENCH_TEST_ENGINE_DIE_ONCE"
@@ -239,6 +239,23 @@ def test_a_file_played_with_another_config_is_refused(folder: Path, log: Path) -
     with pytest.raises(ValueError, match=r"fig5-s0\.json holds key 'fig5-s0' played with another"):
         run_jobs(other, folder, logged_play, workers=1, progress=False)
     assert snapshot(folder) == before
+    assert played(log) == [0]
+
+
+def test_a_file_written_before_a_field_existed_resumes_while_that_field_is_at_its_default(
+    folder: Path, log: Path
+) -> None:
+    run_jobs(jobs_for((0,)), folder, logged_play, workers=1, progress=False)
+    stored = folder / "fig5-s0.json"
+    document = json.loads(stored.read_text())
+    del document["config"]["variation"]["projects_arm"]  # as an older cobench wrote it
+    stored.write_text(json.dumps(document))
+    assert run_jobs(jobs_for((0,)), folder, logged_play, workers=1, progress=False)
+    assert played(log) == [0]  # resumed, not played again
+    projecting = Variation(projects_arm=True)
+    other = [EpisodeJob("fig5-s0", ScenarioConfig("fig5", max_time=3.0, variation=projecting))]
+    with pytest.raises(ValueError, match="played with another config"):
+        run_jobs(other, folder, logged_play, workers=1, progress=False)
     assert played(log) == [0]
 
 

@@ -220,8 +220,10 @@ def test_study_json_has_the_documented_shape(tmp_path: Path) -> None:
     analysis = json.loads((tmp_path / "out" / "study.json").read_text())
     assert analysis == outcome.analysis
     assert set(analysis) == {
-        "title", "study", "command", "episodes", "seed", "hand", "correction", "notes", "modes",
+        "title", "study", "command", "episodes", "seed", "hand", "people", "correction", "notes",
+        "modes",
     }  # fmt: skip
+    assert analysis["people"] == "trail"
     assert analysis["command"] == "cobench experiment --mode peer --episodes 3 --seed 0"
     assert (analysis["study"], analysis["episodes"], analysis["seed"]) == ("experiment-peer", 3, 0)
     assert (analysis["hand"], analysis["correction"]) == ("model", "holm")
@@ -409,6 +411,37 @@ def test_json_prints_exactly_one_json_object_and_the_bar_stays_on_stderr(
     assert analysis["command"] == "cobench experiment --mode student --episodes 3 --seed 2"
     assert [m["mode"] for m in analysis["modes"]] == ["student"]
     assert "15/15" in captured.err, "the progress bar counts the episodes on stderr"
+
+
+@pytest.mark.usefixtures("fake_episodes")
+def test_people_who_read_the_arm_by_its_force_play_the_same_people_and_say_so(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["experiment", "--mode", "peer", "--episodes", "2", "--jobs", "1", "--no-progress"]
+    assert cli.main([*base, "--out", str(tmp_path / "trail"), "--json"]) == 0
+    capsys.readouterr()
+    argv = [*base, "--out", str(tmp_path / "projection"), "--people", "projection"]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out
+    command = "cobench experiment --mode peer --episodes 2 --seed 0 --people projection"
+    assert (
+        out.splitlines()[0]
+        == f"{command} (hand samples from the model, people reading projections)"
+    )
+    stored = {
+        folder: json.loads((tmp_path / folder / "episodes" / "peer.social.0001.json").read_text())
+        for folder in ("trail", "projection")
+    }
+    projected = stored["projection"]["config"]["variation"]
+    assert projected.pop("projects_arm") is True
+    assert stored["trail"]["config"]["variation"].pop("projects_arm") is False
+    assert projected == stored["trail"]["config"]["variation"], "the same person and table"
+    assert (
+        json.loads((tmp_path / "projection" / "study.json").read_text())["people"] == "projection"
+    )
+    with pytest.raises(SystemExit):
+        cli.main([*base, "--people", "telepathy"])
+    assert "invalid choice: 'telepathy'" in capsys.readouterr().err
 
 
 @pytest.mark.usefixtures("fake_episodes")

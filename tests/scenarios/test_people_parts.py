@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cobench.scenarios.figures import ARM_PROJECTION
 from cobench.scenarios.people import (
     NOTHING,
     ArmSight,
@@ -32,13 +33,14 @@ from cobench.scenarios.people import (
 from cobench.scenarios.people.actions import checked_request
 from cobench.scenarios.people.instructor import QUIET, Instructor
 from cobench.scenarios.people.knowledge import arm_homes, draw_valid_order, step_place
-from cobench.scenarios.people.partner import Partner, PartnerIntent
+from cobench.scenarios.people.partner import PROJECTED_YIELD, Partner, PartnerIntent
 from cobench.scenarios.people.person import POINT_HEIGHT, Person
 from cobench.scenarios.people.remote import RemotePerson
 from cobench.scenarios.people.student import LearnerModel, Student
 from cobench.scenarios.people.traits import SHORTEST_REACH
 from cobench.scenarios.people.watching import BUMP_MEMORY, CLOSING, NEAR, ArmWatch
 from cobench.scene import layout
+from cobench.socialforce import SocialForceParams
 from cobench.tasks import TaskTree, load_task
 
 TICK = 0.1
@@ -578,6 +580,54 @@ def test_the_partner_yields_to_an_arm_going_for_their_block_as_compliant_as_they
     else:
         assert changes == []
         assert all(a.hand is None for _, a in acts)
+
+
+FAR = (0.55, 0.45, 0.12)
+"""A gripper end far from the blue block, on the far side of the right arm's rest."""
+
+
+def test_a_person_who_projects_an_arm_reads_it_by_its_social_force() -> None:
+    over_blue = (*BLUE[:2], 0.12)
+    frames = glide("right_arm", FAR, over_blue, 0.0, 1.5)  # 0.4 m/s straight at the block
+    projecting, plain = ArmWatch(ARM_PROJECTION), ArmWatch()
+    tablet = tablet_of()
+    projected, distances = [], []
+    for t, sight in frames:
+        seen = view(t, tablet, {"right_arm": sight})
+        projecting.see(seen)
+        plain.see(seen)
+        projected.append(projecting.projected("right_arm", BLUE))
+        distances.append(float(np.linalg.norm(sight.end[:2] - BLUE[:2])))
+        assert plain.projected("right_arm", BLUE) == 0.0, "a person who does not project"
+    assert all(0.0 <= f <= 1.0 for f in projected)
+    assert projected[0] == 0.0, "one glimpse makes no ellipse"
+    first = next(k for k, f in enumerate(projected) if f >= PROJECTED_YIELD)
+    assert distances[first] >= NEAR, "the ellipse covers the block before the gripper is at it"
+    assert all(f >= PROJECTED_YIELD for f in projected[first:]), "and keeps covering it"
+    behind = np.array([0.8, 0.7])
+    assert projecting.projected("right_arm", behind) < PROJECTED_YIELD, "not where it came from"
+    assert projecting.projected("left_arm", BLUE) == 0.0, "the other arm stayed at rest"
+    for t, sight in still("right_arm", NEAR_BLUE, 1.5, 0.5):
+        projecting.see(view(t, tablet, {"right_arm": sight}))
+    assert projecting.projected("right_arm", BLUE) == 0.0, "a still arm projects nothing"
+
+
+def test_a_partner_who_projects_the_arm_yields_once_its_ellipse_covers_their_block() -> None:
+    def yielded(projection: SocialForceParams | None) -> float:
+        partner = Partner(
+            TRAITS, np.random.default_rng(0), intent(delay=0.5, compliance=1.0), projection
+        )
+        tablet = tablet_of()
+        play(partner, still("right_arm", RESTS["right_arm"], 0.0, 0.6), tablet)
+        frames = glide("right_arm", FAR, NEAR_BLUE, 0.6, 1.5)
+        acts = play(partner, frames, tablet, hand_busy=True)
+        (t, report), *_ = reports(acts, "intent")
+        assert (report["node"], report["why"]) == ("place_top", "saw the arm going for it")
+        return t
+
+    # from far away the trail (closing in by CLOSING) is read first; the ellipse reaches
+    # the block only when the arm is within about half its last 0.75 s of motion
+    assert yielded(None) < yielded(ARM_PROJECTION)
 
 
 # -- the student --------------------------------------------------------------------------

@@ -114,6 +114,12 @@ def extensions_of(mode: Mode) -> tuple[Policy, ...]:
     return tuple(p for p, modes in EXTENSIONS.items() if mode in modes)
 
 
+ARM_READINGS: tuple[str, ...] = ("trail", "projection")
+"""How a study's simulated people read a moving arm: by where it closes in (``trail``, the
+default), or by its social force, the ellipse its gripper's motion projects (``projection``:
+``Variation.projects_arm``)."""
+
+
 @dataclass(frozen=True, slots=True)
 class Variation:
     """How one episode's human and table differ from the nominal ones.
@@ -125,6 +131,10 @@ class Variation:
         block_shifts: ``(block, dx, dy)`` displacements (m) applied to the blocks before the
             episode starts.
         hesitation: probability that one of the human's reaches starts after a pause.
+        projects_arm: the human reads a moving arm by its social force (its gripper's
+            ellipse, projected from its seen motion as the robot projects the hand's) instead
+            of by where it closes in: a fig5 partner then yields a block once the arm's
+            ellipse covers it (``docs/people.md``). Off by default.
     """
 
     speed: float = 1.0
@@ -132,6 +142,7 @@ class Variation:
     gesture_noise: float = 0.004
     block_shifts: tuple[tuple[str, float, float], ...] = ()
     hesitation: float = 0.0
+    projects_arm: bool = False
 
     def __post_init__(self) -> None:
         for name in ("speed", "reaction"):
@@ -152,6 +163,10 @@ class Variation:
                 f"Variation.hesitation must be a probability in [0, 1], got {hesitation!r}"
             )
         object.__setattr__(self, "hesitation", float(hesitation))
+        if not isinstance(self.projects_arm, bool):
+            raise ValueError(
+                f"Variation.projects_arm must be True or False, got {self.projects_arm!r}"
+            )
         shifts = []
         for entry in self.block_shifts:
             if not isinstance(entry, tuple | list) or len(entry) != 3:
@@ -186,14 +201,17 @@ class Variation:
         return cls(speed, reaction, noise, shifts, hesitation)  # type: ignore[arg-type]
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able form."""
-        return {
+        """JSON-able form (``projects_arm`` only when set)."""
+        found: dict[str, Any] = {
             "speed": self.speed,
             "reaction": self.reaction,
             "gesture_noise": self.gesture_noise,
             "block_shifts": [list(entry) for entry in self.block_shifts],
             "hesitation": self.hesitation,
         }
+        if self.projects_arm:
+            found["projects_arm"] = True
+        return found
 
 
 HAND_EXTENT = 0.10

@@ -7,6 +7,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 from cobench.planning.intent import NO_GOAL
+from cobench.scenarios.config import ForceReading
 from cobench.scenarios.hooks import ScenarioHooks
 from cobench.scenarios.intent import IntentInput, score_beliefs
 from cobench.scenarios.people import HUMAN, Human
@@ -18,6 +19,12 @@ from cobench.tasks import Status, snapshot_node
 
 if TYPE_CHECKING:
     from cobench.scenarios.episode import Episode
+
+
+ARM_PROJECTION = ForceReading().estimator
+"""How a person who reads the arms by their social force builds an arm's ellipse: exactly as
+the robot builds the person's by default (the paper's ellipse over the last 0.75 s, its
+smallest semi-axis the reach around the tracked point), from the gripper end's seen motion."""
 
 
 class StudentScenario(ScenarioHooks):
@@ -57,7 +64,9 @@ class PeerScenario(ScenarioHooks):
     builds alongside the robot."""
 
     def initialize_episode(self, episode: Episode) -> Human:
-        return Partner(episode.traits, episode.person_rng)
+        projects = episode.config.variation.projects_arm
+        projection = ARM_PROJECTION if projects else None
+        return Partner(episode.traits, episode.person_rng, projection=projection)
 
     def metrics(self, episode: Episode, events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         return {"wasted_reaches": wasted_reaches(events)}

@@ -8,6 +8,8 @@ times real time), and publishes what the UI shows
 
 - ``/workbench/state`` (25 Hz, lossy): time, blocks, arms (link origins, TCP, moving), hand;
 - ``/social_force/human`` (25 Hz, lossy): the hand's ellipse (``Ellipse.to_dict()``);
+- ``/social_force/robot`` (25 Hz, lossy): each arm's own ellipse, its TCP's motion read as a
+  hand (``{"t", "arms": {arm: Ellipse.to_dict() or None}}``);
 - ``/hand/position`` (30 Hz, lossy): the hand samples the robot receives (PointStamped);
 - ``/planner/decision`` (each decision, lossy): ``Decision.to_dict()``;
 - ``/intent/human`` (peer and student mode, each new belief, about every 50 ms of simulated

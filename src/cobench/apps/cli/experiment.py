@@ -16,6 +16,7 @@ from cobench.apps.experiments.engine import CorruptResultError, EpisodeJobError
 from cobench.apps.experiments.runner import StudyOutcome, run_study
 from cobench.apps.experiments.studies import STUDIES, load_study
 from cobench.apps.experiments.tables import terminal_table
+from cobench.scenarios.config import ARM_READINGS
 
 
 def _add_run_options(parser: argparse.ArgumentParser, episodes_help: str) -> None:
@@ -41,6 +42,14 @@ def _add_run_options(parser: argparse.ArgumentParser, episodes_help: str) -> Non
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     options.add_hand(parser)
+    parser.add_argument(
+        "--people",
+        choices=list(ARM_READINGS),
+        default="trail",
+        help="how the simulated people read a moving arm: by where it closes in (trail, "
+        "default) or by its social force, the ellipse of its gripper's motion (projection: a "
+        "fig5 partner yields a block the arm's ellipse covers); the same people either way",
+    )
 
 
 def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -82,6 +91,7 @@ def _run_options(args: argparse.Namespace) -> dict[str, Any]:
         "cluster": args.cluster,
         "progress": not args.no_progress,
         "hand": args.hand,
+        "people": args.people,
         "report": args.report,
     }
 
@@ -102,7 +112,10 @@ def _show(args: argparse.Namespace, outcome: StudyOutcome) -> int:
     if args.json:
         print(json.dumps(outcome.analysis, allow_nan=False))
         return 0
-    print(f"{outcome.analysis['command']} (hand samples from the {outcome.analysis['hand']})")
+    people = "" if outcome.analysis["people"] == "trail" else ", people reading projections"
+    print(
+        f"{outcome.analysis['command']} (hand samples from the {outcome.analysis['hand']}{people})"
+    )
     for mode in outcome.analysis["modes"]:
         print(f"\n{mode['mode']} mode ({mode['scenario']}), means per episode:")
         print(terminal_table(mode))
@@ -136,6 +149,8 @@ def study_main(args: argparse.Namespace) -> int:
     command = f"cobench study {args.study} --episodes {episodes} --seed {args.seed}"
     if args.hand != "model":
         command += f" --hand {args.hand}"
+    if args.people != "trail":
+        command += f" --people {args.people}"
     outcome = _run(
         "study",
         lambda: run_study(

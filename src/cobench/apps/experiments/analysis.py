@@ -73,6 +73,7 @@ def analyse(
     seed: int,
     hand: str,
     command: str,
+    people: str = "trail",
     resamples: int = 2000,
     participants: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Any]:
@@ -114,6 +115,7 @@ def analyse(
         "episodes": episodes,
         "seed": seed,
         "hand": hand,
+        "people": people,
         "correction": "holm",
         "notes": [
             "Each cell played the same episodes: episode i has seed "

@@ -282,6 +282,26 @@ def _config_json(config: ScenarioConfig) -> Any:
     return json.loads(json.dumps(dataclasses.asdict(config), allow_nan=False))
 
 
+def _same_config(stored: Any, config: ScenarioConfig) -> bool:
+    """Whether a stored episode was played with ``config``. A field the stored config lacks
+    (it was written before the field existed) matches when ``config`` has it at its default,
+    so a folder played before a field was added still resumes."""
+    return _matches(stored, _config_json(config), _config_json(ScenarioConfig(config.scenario)))
+
+
+def _matches(stored: Any, current: Any, default: Any) -> bool:
+    if not isinstance(stored, dict) or not isinstance(current, dict):
+        return bool(stored == current)
+    defaults = default if isinstance(default, dict) else {}
+    for key, value in current.items():
+        if key in stored:
+            if not _matches(stored[key], value, defaults.get(key)):
+                return False
+        elif key not in defaults or value != defaults[key]:
+            return False
+    return set(stored) <= set(current)
+
+
 def _result_path(folder: Path, key: str) -> Path:
     return folder / f"{key}.json"
 
@@ -302,7 +322,7 @@ def _read_result(path: Path, job: EpisodeJob) -> dict[str, Any]:
             )
     except (OSError, ValueError) as error:
         raise CorruptResultError(f"{path}: {error}", [path]) from None
-    if document["config"] != _config_json(job.config):
+    if not _same_config(document["config"], job.config):
         raise ValueError(
             f"{path} holds key {job.key!r} played with another config ({document['config']}) "
             f"than the job's ({_config_json(job.config)}); use a new folder for a new study, or "

@@ -15,7 +15,7 @@ import io
 import json
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,22 +35,29 @@ from cobench.apps.experiments.participants import participant_results
 from cobench.apps.experiments.studies import Cell, Study
 from cobench.apps.experiments.tables import results_markdown
 from cobench.paths import file_in_the_way
-from cobench.scenarios.config import HAND_SOURCES, ScenarioConfig, Variation
+from cobench.scenarios.config import ARM_READINGS, HAND_SOURCES, ScenarioConfig, Variation
 from cobench.scenarios.registry import MODE_SCENARIOS
 
 STORE = "episodes"
 """The folder (under a study's output) of its per-episode results."""
 
 
-def episode_config(cell: Cell, episode: int, seed: int, hand: str) -> ScenarioConfig:
+def episode_config(
+    cell: Cell, episode: int, seed: int, hand: str, people: str = "trail"
+) -> ScenarioConfig:
     """Episode ``episode`` of ``cell``: seed ``seed + episode``, the person and table drawn
     from ``[seed, episode]`` (neither depends on the cell, so every cell plays the same
-    episodes, and adding episodes does not change the first ones)."""
+    episodes, and adding episodes does not change the first ones); ``people``: how the
+    people read a moving arm (:data:`~cobench.scenarios.config.ARM_READINGS`), the same
+    people either way."""
+    if people not in ARM_READINGS:
+        raise ValueError(f"people must be one of {ARM_READINGS}, got {people!r}")
+    variation = Variation.sample(np.random.default_rng([seed, episode]))
     return ScenarioConfig(
         MODE_SCENARIOS[cell.mode],
         seed=seed + episode,
         policy=cell.policy,
-        variation=Variation.sample(np.random.default_rng([seed, episode])),
+        variation=replace(variation, projects_arm=people == "projection"),
         reading=cell.reading,
         hand=hand,
     )
@@ -90,6 +97,7 @@ def run_study(
     cluster: str | None = None,
     progress: bool = True,
     hand: str = "model",
+    people: str = "trail",
     report: bool = False,
     play: Play = play_summary,
     command: str = "",
@@ -100,7 +108,9 @@ def run_study(
     Episodes already in ``out_dir/episodes`` (an interrupted run of the same study) are not
     played again. The sessions of the study's participants at the browser (kept under the
     data directory, or under ``participants`` as root) are shown beside the simulated
-    people. ``jobs`` local worker processes (default one per core), or the Dask
+    people. ``people``: how the simulated people read a moving arm (``trail`` or
+    ``projection``, :data:`~cobench.scenarios.config.ARM_READINGS`). ``jobs`` local worker
+    processes (default one per core), or the Dask
     scheduler at ``cluster``.
 
     Raises:
@@ -113,12 +123,14 @@ def run_study(
         check_int("jobs", jobs, 1)
     if hand not in HAND_SOURCES:
         raise ValueError(f"hand must be one of {HAND_SOURCES}, got {hand!r}")
+    if people not in ARM_READINGS:
+        raise ValueError(f"people must be one of {ARM_READINGS}, got {people!r}")
     out = Path(out_dir)
     blocking = file_in_the_way(out)
     if blocking is not None:
         raise ValueError(f"{blocking} is a file; expected a directory for the study's output")
     planned = [
-        (cell, EpisodeJob(cell.key(i), episode_config(cell, i, seed, hand)))
+        (cell, EpisodeJob(cell.key(i), episode_config(cell, i, seed, hand, people)))
         for cell in study.cells
         for i in range(count)
     ]
@@ -142,6 +154,7 @@ def run_study(
         episodes=count,
         seed=seed,
         hand=hand,
+        people=people,
         command=shown,
         participants=sessions,
     )

@@ -47,6 +47,7 @@ def run_experiment(
     cluster: str | None = None,
     progress: bool = True,
     hand: str = "model",
+    people: str = "trail",
     report: bool = False,
     play: Play = play_summary,
 ) -> StudyOutcome:
@@ -58,6 +59,8 @@ def run_experiment(
     )
     if hand != "model":
         command += f" --hand {hand}"
+    if people != "trail":
+        command += f" --people {people}"
     return run_study(
         study,
         out_dir,
@@ -67,6 +70,7 @@ def run_experiment(
         cluster=cluster,
         progress=progress,
         hand=hand,
+        people=people,
         report=report,
         play=play,
         command=command,

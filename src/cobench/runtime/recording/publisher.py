@@ -8,6 +8,8 @@ The live demo and a recorded ``cobench run`` publish the same topics (docs/web.m
   decision with everything needed to make it again (:mod:`.observation`);
 - ``/hand/position`` (each hand sample, lossy): ``PointStamped`` of the hand;
 - ``/workbench/state`` and ``/social_force/human`` (25 Hz of simulated time, lossy);
+- ``/social_force/robot`` (with them, lossy): each arm's own social force, its TCP read as
+  a hand by the human's estimator and parameters (:mod:`.robot_force`; fed after every step);
 - ``/kinect/points`` (1 Hz, lossy, with ``kinect=True``): the virtual Kinect's cloud,
   downsampled (rendered on the caller's thread: about 50 ms a frame);
 - next to the JSON topics, the same in ROS 2 messages' shapes (:mod:`.shapes`), recorded as
@@ -45,6 +47,7 @@ from cobench.runtime.recording.observation import (
     HandWindows,
     publish_decision,
 )
+from cobench.runtime.recording.robot_force import ArmForces, robot_force_message
 from cobench.runtime.recording.shapes import (
     WORLD_FRAME,
     ellipse_message,
@@ -62,6 +65,7 @@ from cobench.runtime.recording.topics import (
     INTENT_TOPIC,
     JOINT_STATES_TOPIC,
     KINECT_TOPIC,
+    ROBOT_FORCE_TOPIC,
     TASK_TREE_MSG_TOPIC,
     TF_TOPIC,
     WORKBENCH_TOPIC,
@@ -162,6 +166,8 @@ class EpisodePublisher:
         self._windows = HandWindows(field.params, field.dims)
         """The hand samples the field received: the force markers' points, and with
         ``observations`` each decision's force record."""
+        self.arm_forces = ArmForces(field.params, layout.ARM_NAMES)
+        """Each arm's own social force (``/social_force/robot``), with the human's parameters."""
         self._observations = observations
         episode.on_sample = self._windows.add
         robot = episode.robot
@@ -192,6 +198,7 @@ class EpisodePublisher:
         while self._published_events < len(events):
             self.bus.publish(EVENTS_TOPIC, encode(events[self._published_events]))
             self._published_events += 1
+        self._sample_arms(t)
         sample = episode.last_sample
         if sample is not None and sample[0] != self._last_sample:
             self._last_sample = sample[0]
@@ -202,10 +209,18 @@ class EpisodePublisher:
             ellipse = episode.field.ellipses(now=t).get(HUMAN)
             message = {"agent": HUMAN, "t": t, "ellipse": ellipse and ellipse.to_dict()}
             self.bus.publish(FORCE_TOPIC, encode(message), lossy=True)
+            arms = robot_force_message(t, self.arm_forces.ellipses(t))
+            self.bus.publish(ROBOT_FORCE_TOPIC, encode(arms), lossy=True)
             self._publish_typed(t, ellipse)
         if self.kinect and t >= self._next_kinect - _TIME_SLACK:
             self._next_kinect = t + KINECT_PERIOD
             self.bus.publish(KINECT_TOPIC, encode(self.kinect_cloud()), lossy=True)
+
+    def _sample_arms(self, t: float) -> None:
+        """Give each arm's TCP at ``t`` to its social force (a sample while it moves)."""
+        bench = self.episode.bench
+        for arm in layout.ARM_NAMES:
+            self.arm_forces.add(arm, t, bench.arm(arm).end_effector_position())
 
     def _publish_typed(self, t: float, ellipse: Ellipse | None) -> None:
         """The state's topics in ROS 2 messages' shapes (see the module doc)."""

@@ -29,6 +29,10 @@ from cobench.runtime.recording.rostypes import (
 
 WORKBENCH_TOPIC = "/workbench/state"
 FORCE_TOPIC = "/social_force/human"
+ROBOT_FORCE_TOPIC = "/social_force/robot"
+"""Each arm's own social force, from its TCP's motion (:mod:`.robot_force`): ``{"t", "arms":
+{arm: Ellipse.to_dict() or null}}``, null while the arm has not moved within the window;
+published with ``/social_force/human`` (lossy, by its prefix)."""
 DECISION_TOPIC = "/planner/decision"
 OBSERVATION_TOPIC = "/planner/observation"
 EVENTS_TOPIC = "/scenario/events"
@@ -62,6 +66,7 @@ EPISODE_TOPICS: tuple[str, ...] = (
     HAND_TOPIC,
     WORKBENCH_TOPIC,
     FORCE_TOPIC,
+    ROBOT_FORCE_TOPIC,
     DECISION_TOPIC,
     OBSERVATION_TOPIC,
     EVENTS_TOPIC,

@@ -19,13 +19,19 @@ from cobench.scenarios.people.knowledge import ROLE_BLOCKS, bases_top, join_site
 from cobench.scenarios.people.person import Person
 from cobench.scenarios.people.traits import MotorTraits
 from cobench.scenarios.people.view import PersonView
+from cobench.scenarios.people.watching import ArmWatch
 from cobench.scene import layout, predicates
+from cobench.socialforce import SocialForceParams
 
 ALIGN_TOLERANCE = 0.008
 """Blue this far (m) or more across from green is first pushed sideways into line."""
 
 PUSHES = 4
 """How many pushes before the partner gives the join up."""
+
+PROJECTED_YIELD = 0.3
+"""A partner who reads the arms by their social force sees an arm going for their block once
+its force there reaches this: the block lies well inside the arm's ellipse."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,9 +74,15 @@ class Partner(Person):
     """fig5's person: goes for their role, yields or waits when the robot is there first."""
 
     def __init__(
-        self, traits: MotorTraits, rng: np.random.Generator, intent: PartnerIntent | None = None
+        self,
+        traits: MotorTraits,
+        rng: np.random.Generator,
+        intent: PartnerIntent | None = None,
+        projection: SocialForceParams | None = None,
     ) -> None:
         super().__init__("partner", traits, rng)
+        if projection is not None:
+            self.watch = ArmWatch(projection)
         self.intent = PartnerIntent.draw(rng) if intent is None else intent
         self.role = self.intent.role
         self._changed = False
@@ -100,8 +112,14 @@ class Partner(Person):
         self.state = "going"
 
     def _robot_going_for(self, view: PersonView, role: str) -> bool:
+        """Whether an arm is seen going for the role's block: closing in on it, or, for a
+        partner who reads the arms by their social force, its gripper's ellipse covering the
+        block (the way the robot reads the person's hand)."""
         block = view.block(ROLE_BLOCKS[role])
-        return any(self.watch.heads_for(arm, block) for arm in view.arms)
+        watch = self.watch
+        if watch.projection is not None:
+            return any(watch.projected(arm, block) >= PROJECTED_YIELD for arm in view.arms)
+        return any(watch.heads_for(arm, block) for arm in view.arms)
 
     def _on_going(self, view: PersonView) -> None:
         tablet = view.tablet

@@ -3,7 +3,10 @@ heading, how long the arms have been still.
 
 Everything here is built from successive :class:`~cobench.scenarios.people.view.PersonView`
 instances, never from the robot's intent: an arm "heads for" a place when it moves with its
-gripper end close to the place or closing in on it over the last moments.
+gripper end close to the place or closing in on it over the last moments. A person who
+*projects* the arm's motion reads it by its social force instead: the paper's ellipse of its
+gripper end, built from the last moments of its seen motion exactly as the robot builds the
+person's (:meth:`ArmWatch.projected`).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobench.scenarios.people.view import PersonView
+from cobench.socialforce import SocialForceEstimator, SocialForceParams
 
 FloatArray = NDArray[np.float64]
 
@@ -39,13 +43,20 @@ BUMP_MEMORY = 2.0
 
 
 class ArmWatch:
-    """What a person has seen the arms do lately."""
+    """What a person has seen the arms do lately.
 
-    def __init__(self) -> None:
+    ``projection``: the person also projects each arm's seen motion as a social force
+    ellipse with these parameters (:meth:`projected`); None: they do not (and pay nothing).
+    """
+
+    def __init__(self, projection: SocialForceParams | None = None) -> None:
         self._ends: dict[str, deque[tuple[float, FloatArray]]] = {}
         self._still_since: dict[str, float] = {}
         self._speeds: dict[str, float] = {}
         self._bumped: dict[str, float] = {}
+        self.projection = projection
+        self._projections: dict[str, SocialForceEstimator] = {}
+        self._seen_at: float | None = None
 
     def see(self, view: PersonView) -> None:
         """Take in one view."""
@@ -54,6 +65,11 @@ class ArmWatch:
                 self._bumped[name] = view.t
             trail = self._ends.setdefault(name, deque())
             trail.append((view.t, np.array(arm.end[:2])))
+            if self.projection is not None:
+                projected = self._projections.get(name)
+                if projected is None:
+                    projected = self._projections[name] = SocialForceEstimator(self.projection)
+                projected.add(view.t, arm.end[:2])
             while trail and view.t - trail[0][0] > MEMORY:
                 trail.popleft()
             speed = arm.speed
@@ -62,6 +78,7 @@ class ArmWatch:
                 self._still_since.pop(name, None)
             else:
                 self._still_since.setdefault(name, view.t)
+        self._seen_at = view.t
 
     def moving(self, arm: str) -> bool:
         """Whether ``arm`` is seen to move now."""
@@ -92,6 +109,15 @@ class ArmWatch:
             return True
         farthest = max(float(np.linalg.norm(end - place[:2])) for _, end in trail)
         return farthest - now >= CLOSING
+
+    def projected(self, arm: str, place: FloatArray) -> float:
+        """The force (in [0, 1]) of ``arm``'s projected motion at ``place`` as last seen: its
+        gripper end's social force ellipse there; 0 while the arm is still, or when this
+        person does not project."""
+        estimator = self._projections.get(arm)
+        if estimator is None or self._seen_at is None or not self.moving(arm):
+            return 0.0
+        return float(estimator.value(np.asarray(place, dtype=np.float64)[:2], self._seen_at)[0])
 
     def heading(
         self, places: Mapping[str, FloatArray], exclude: Collection[str] = ()

@@ -1,6 +1,7 @@
 // The live workbench (paper Fig. 2), top-down: the table, blocks, both arms, the hand marker
 // (red square) and the social force as a particle field whose blue channel is the force,
-// with the ellipse's outline; beside it the planner's decision, where the robot believes the
+// with the ellipse's outline, and each arm's own social force (/social_force/robot: its
+// TCP's motion read as a hand) as an orange outline under the hand; beside it the planner's decision, where the robot believes the
 // person is heading (a bar per role, or per step an instructor may point at), its candidate
 // scores and the scenario's events. Dragging on the view (mouse or touch) publishes the
 // virtual hand. The emergency stop's strip sits above it all.
@@ -22,6 +23,10 @@ const NO_GOAL = "none"; // the belief's hypothesis that the person heads for no 
 // drawing one per frame (a small jitter buffer) shows each of them, as long as fewer than
 // this many are waiting (more: the view jumps to the newest).
 const MAX_BACKLOG = 4;
+// How the ellipses' outlines are drawn: the human's (blue, as Fig. 2) and each arm's own
+// (orange, a shorter dash), so the two never read as one another.
+const HUMAN_FORCE_STYLE = { color: "rgba(90, 160, 255, 0.95)", dash: [8, 6] };
+const ROBOT_FORCE_STYLE = { color: "rgba(255, 120, 0, 0.95)", dash: [6, 4] };
 
 const canvas = document.getElementById("bench");
 const ctx = canvas.getContext("2d");
@@ -34,6 +39,9 @@ const stats = {
   stateMessages: 0, // /workbench/state messages received
   stateFrames: 0, // frames that drew a state not drawn before
   forceMessages: 0,
+  robotForceMessages: 0, // /social_force/robot messages drawn
+  robotForceIgnored: 0, // and ignored as malformed
+  robotEllipses: 0, // arms' ellipses in the last drawn frame
   intentMessages: 0, // /intent/human messages drawn
   intentIgnored: 0, // and ignored as malformed
   handCommands: 0,
@@ -47,6 +55,7 @@ let view = null; // {x0, y1, scale, width, height}
 let state = null; // the state drawn
 const arrived = []; // states received and not drawn yet, oldest first
 let ellipse = null;
+let robotForce = null; // {t, arms: {name: ellipse or null}}: the last /social_force/robot
 let fieldLayer = null; // offscreen canvas holding the particle field
 let particles = null; // {xs, ys, offsets, base, image}
 let fieldDirty = false;
@@ -76,6 +85,7 @@ function setUpView() {
 function toCanvas(x, y) {
   return [(x - view.x0) * view.scale, (view.y1 - y) * view.scale];
 }
+window.cobench.toCanvas = (x, y) => toCanvas(x, y);
 
 function toWorld(px, py) {
   return [view.x0 + px / view.scale, view.y1 - py / view.scale];
@@ -195,7 +205,8 @@ function renderField() {
   fieldDirty = false;
 }
 
-function drawEllipseOutline(e) {
+/** The dashed outline of ellipse `e` and a dot at its centre, in `style` ({color, dash}). */
+function drawEllipseOutline(e, style) {
   const c = e.center;
   const R = e.rotation;
   const [a, b] = e.axes;
@@ -208,16 +219,27 @@ function drawEllipseOutline(e) {
     if (k === 0) ctx.moveTo(px, py);
     else ctx.lineTo(px, py);
   }
-  ctx.strokeStyle = "rgba(90, 160, 255, 0.95)";
+  ctx.strokeStyle = style.color;
   ctx.lineWidth = 2;
-  ctx.setLineDash([8, 6]);
+  ctx.setLineDash(style.dash);
   ctx.stroke();
   ctx.setLineDash([]);
   const [cx, cy] = toCanvas(c[0], c[1]);
-  ctx.fillStyle = "rgba(90, 160, 255, 0.95)";
+  ctx.fillStyle = style.color;
   ctx.beginPath();
   ctx.arc(cx, cy, 3, 0, 2 * Math.PI);
   ctx.fill();
+}
+
+/** Each arm's ellipse of the last /social_force/robot; counts them in `stats.robotEllipses`. */
+function drawRobotForce() {
+  let drawn = 0;
+  for (const e of Object.values(robotForce ? robotForce.arms : {})) {
+    if (!e) continue;
+    drawEllipseOutline(e, ROBOT_FORCE_STYLE);
+    drawn++;
+  }
+  stats.robotEllipses = drawn;
 }
 
 // -- drawing ----------------------------------------------------------------------------------
@@ -340,8 +362,9 @@ function frame() {
     drawBlocks();
     drawArms();
   }
+  drawRobotForce();
   drawHand();
-  if (ellipse) drawEllipseOutline(ellipse);
+  if (ellipse) drawEllipseOutline(ellipse, HUMAN_FORCE_STYLE);
   if (!state) {
     ctx.fillStyle = "#fff";
     ctx.font = "20px system-ui, sans-serif";
@@ -454,6 +477,41 @@ function showBelief(belief) {
   document.getElementById("intent-t").textContent = `at ${fmt(belief.t, 2)} s`;
 }
 
+// -- the robot's own social force ---------------------------------------------------------
+
+function isFiniteNumber(value) {
+  return typeof value === "number" && Number.isFinite(value);
+}
+
+function isNumbers(value, length) {
+  return Array.isArray(value) && value.length === length && value.every(isFiniteNumber);
+}
+
+/**
+ * Whether `e` is an ellipse as Ellipse.to_dict() writes it, in 2-D or 3-D: a centre, positive
+ * semi-axes, a square rotation whose columns are the axes; falloff and magnitude optional.
+ */
+function isEllipse(e) {
+  if (!isObject(e) || !Array.isArray(e.axes)) return false;
+  const n = e.axes.length;
+  if (n < 2 || n > 3 || !e.axes.every((a) => isFiniteNumber(a) && a > 0)) return false;
+  if (!isNumbers(e.center, n) || !Array.isArray(e.rotation) || e.rotation.length !== n) return false;
+  if (!e.rotation.every((row) => isNumbers(row, n))) return false;
+  if (e.falloff !== undefined && e.falloff !== "linear" && e.falloff !== "step") return false;
+  return e.magnitude === undefined || isFiniteNumber(e.magnitude);
+}
+
+/**
+ * The arms' force a /social_force/robot message carries ({t, arms: {name: ellipse or null}}),
+ * or null when it is not one (no time, no arms, an arm's value neither null nor an ellipse).
+ */
+function readRobotForce(data) {
+  if (!isObject(data) || !isFiniteNumber(data.t) || !isObject(data.arms)) return null;
+  const arms = Object.entries(data.arms);
+  if (!arms.every(([, e]) => e === null || isEllipse(e))) return null;
+  return { t: data.t, arms: Object.fromEntries(arms) };
+}
+
 // -- dragging the virtual hand ------------------------------------------------------------
 
 let ros = null;
@@ -558,6 +616,18 @@ ros.subscribe("/social_force/human", "std_msgs/String", (msg) => {
   ellipse = e && Array.isArray(e.center) && e.center.length >= 2 ? e : null;
   stats.forceMessages++;
   fieldDirty = true;
+});
+
+ros.subscribe("/social_force/robot", "std_msgs/String", (msg) => {
+  const force = readRobotForce(parseData(msg));
+  if (!force) {
+    stats.robotForceIgnored++;
+    return;
+  }
+  robotForce = force;
+  window.cobench.robotForce = force;
+  stats.robotForceMessages++;
+  needsDraw = true;
 });
 
 ros.subscribe("/planner/decision", "std_msgs/String", (msg) => {
