@@ -51,6 +51,7 @@ from cobench.scenarios.config import (
     EpisodeMetrics,
     ScenarioConfig,
     ScenarioResult,
+    Variation,
 )
 from cobench.scenarios.fluency import Activity, Fluency, TimelineRecorder, fluency
 from cobench.scenarios.hand_body import HandBody
@@ -109,6 +110,17 @@ back to rest after yielding or after a lesson is not)."""
 RobotFactory = Callable[["Episode"], ExecutiveView]
 """Builds an episode's robot from the episode (its bench, bus and plans): a remote one, in
 a distributed run."""
+
+
+def motor_traits(variation: Variation) -> MotorTraits:
+    """How a person with ``variation`` moves and reacts: peak hand speed 0.5 m/s times its
+    speed factor, its reaction time, aim noise and hesitation."""
+    return MotorTraits(
+        peak_speed=0.5 * variation.speed,
+        reaction=variation.reaction,
+        aim_noise=variation.gesture_noise,
+        hesitation=variation.hesitation,
+    )
 
 
 class Episode:
@@ -303,13 +315,7 @@ class Episode:
     @property
     def traits(self) -> MotorTraits:
         """How the episode's person moves and reacts (from the config's variation)."""
-        variation = self.config.variation
-        return MotorTraits(
-            peak_speed=0.5 * variation.speed,
-            reaction=variation.reaction,
-            aim_noise=variation.gesture_noise,
-            hesitation=variation.hesitation,
-        )
+        return motor_traits(self.config.variation)
 
     def let_person_act(self, t: float) -> None:
         """Every ``PERCEPTION_PERIOD``: show the person their view (the world and the

@@ -18,6 +18,9 @@ from cobench.apps.experiments.studies import STUDIES, load_study
 from cobench.apps.experiments.tables import terminal_table
 from cobench.scenarios.config import ARM_READINGS
 
+TOLERANCE = "tolerance"
+"""The built-in study of sessions (learned tolerance) rather than of cells."""
+
 
 def _add_run_options(parser: argparse.ArgumentParser, episodes_help: str) -> None:
     parser.add_argument("--episodes", type=int, help=episodes_help)
@@ -79,8 +82,20 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "(JSON or YAML: cells of mode, policy and reading; docs/evaluation.md). Writes the "
         "same files as cobench experiment into --out.",
     )
-    study.add_argument("study", help=f"a built-in study ({'|'.join(STUDIES)}) or a study file")
+    study.add_argument(
+        "study", help=f"a built-in study ({'|'.join([*STUDIES, TOLERANCE])}) or a study file"
+    )
     _add_run_options(study, "episodes per cell (default: the study's)")
+    study.add_argument(
+        "--sessions",
+        type=int,
+        help=f"{TOLERANCE} only: sessions, one person each (default 40)",
+    )
+    study.add_argument(
+        "--length",
+        type=int,
+        help=f"{TOLERANCE} only: fig5 episodes per session (default 5)",
+    )
     study.set_defaults(handler=study_main, func=study_main)
 
 
@@ -126,6 +141,49 @@ def _show(args: argparse.Namespace, outcome: StudyOutcome) -> int:
     return 0
 
 
+def tolerance_main(args: argparse.Namespace) -> int:
+    """``cobench study tolerance``: sessions with one person each, the peer's thresholds
+    fixed and learned (``cobench.apps.experiments.tolerance``)."""
+    from cobench.apps.experiments.tolerance import run_tolerance_study
+
+    unsupported = [
+        flag
+        for flag, given in (
+            ("--episodes", args.episodes is not None),
+            ("--cluster", args.cluster is not None),
+            ("--report", args.report),
+            ("--hand", args.hand != "model"),
+            ("--people", args.people != "trail"),
+        )
+        if given
+    ]
+    if unsupported:
+        print(
+            f"cobench study {TOLERANCE}: error: {', '.join(unsupported)} do not apply to it; "
+            "it takes --sessions, --length, --seed, --jobs, --out, --json",
+            file=sys.stderr,
+        )
+        return 2
+    out = args.out if args.out is not None else Path("experiments-out") / TOLERANCE
+    try:
+        analysis = run_tolerance_study(
+            out,
+            sessions=40 if args.sessions is None else args.sessions,
+            length=5 if args.length is None else args.length,
+            seed=args.seed,
+            jobs=args.jobs,
+        )
+    except ValueError as error:
+        print(f"cobench study {TOLERANCE}: error: {error}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(analysis, allow_nan=False))
+    else:
+        print((out / "results.md").read_text(encoding="utf-8"), end="")
+        print(f"(study.json, sessions.json and results.md in {out})")
+    return 0
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the experiment ``args`` describe; 0 when it ran, 2 on a bad argument."""
     out = args.out if args.out is not None else Path("experiments-out") / args.mode
@@ -139,6 +197,15 @@ def main(args: argparse.Namespace) -> int:
 
 def study_main(args: argparse.Namespace) -> int:
     """Run the study ``args`` name; 0 when it ran, 2 on a bad argument."""
+    if args.study == TOLERANCE:
+        return tolerance_main(args)
+    if args.sessions is not None or args.length is not None:
+        print(
+            f"cobench study: error: --sessions and --length apply to the {TOLERANCE} study "
+            f"only, not to {args.study!r}",
+            file=sys.stderr,
+        )
+        return 2
     try:
         study = load_study(args.study)
     except ValueError as error:
