@@ -103,3 +103,33 @@ def test_a_bad_time_is_refused_and_changes_nothing() -> None:
     with pytest.raises(ValueError, match="t must be"):
         tracker.update(float("inf"), (0.1, np.array([0.0, 0.0])), GOALS, no_force)
     assert (tracker.belief, tracker.at) == before
+
+
+@pytest.mark.parametrize(
+    "sample",
+    [
+        (0.1, np.array([np.nan, 0.0])),
+        (float("nan"), np.array([0.0, 0.0])),
+        (0.1, np.array([0.0])),
+        (0.1,),
+    ],
+)
+def test_a_bad_sample_is_refused_and_changes_nothing(sample: object) -> None:
+    tracker = IntentTracker()
+    tracker.update(0.0, (0.0, np.array([0.0, 0.2])), GOALS, no_force)
+    before = tracker.belief, tracker.at
+    with pytest.raises(ValueError, match="hand sample"):
+        tracker.update(0.05, sample, GOALS, no_force)  # type: ignore[arg-type]
+    assert (tracker.belief, tracker.at) == before
+    reach(tracker, 0.0, 0.25)  # and it goes on as before
+    assert tracker.belief is not None
+    assert tracker.belief.most_likely == "right"
+
+
+def test_a_goal_named_like_the_no_goal_hypothesis_is_refused_and_changes_nothing() -> None:
+    tracker = IntentTracker()
+    tracker.update(0.0, (0.0, np.array([0.0, 0.2])), GOALS, no_force)
+    before = tracker.belief, tracker.at
+    with pytest.raises(ValueError, match="none"):
+        tracker.update(0.05, (0.05, np.array([0.01, 0.2])), {NO_GOAL: GOALS["left"]}, no_force)
+    assert (tracker.belief, tracker.at) == before

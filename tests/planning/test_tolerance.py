@@ -133,6 +133,9 @@ def test_a_bad_reading_is_refused(fields: dict[str, object], message: str) -> No
         ({"prior": (0.0, 1.0)}, "prior"),
         ({"abort_range": (0.5, 0.2)}, "abort_range"),
         ({"halt_range": (-0.7, -0.3)}, "halt_range"),
+        ({"prior": 1.0}, "prior must be a pair"),
+        ({"abort_range": (0.2,)}, "abort_range must be a pair"),
+        ({"halt_range": None}, "halt_range must be a pair"),
     ],
 )
 def test_bad_parameters_are_refused(changes: dict[str, object], message: str) -> None:

@@ -249,3 +249,21 @@ def test_a_real_time_episode_publishes_and_records_each_arm_s_force(tmp_path: Pa
         check_message(message)
     published = {m["t"]: m for m in forces}
     assert all(published[m["t"]] == m for m in kept)  # what went out (lossy: maybe fewer)
+
+
+@pytest.mark.parametrize(
+    ("t", "tcp"),
+    [(math.nan, (0.1, 0.0, 0.2)), (0.2, (math.inf, 0.0, 0.2)), (0.2, (0.1, 0.0))],
+)
+def test_a_bad_tcp_sample_is_refused_and_changes_nothing(t: float, tcp: tuple[float, ...]) -> None:
+    from cobench.runtime.recording.robot_force import ArmForces
+
+    forces = ArmForces(SocialForceParams(), ("left_arm",))
+    for k in range(5):
+        forces.add("left_arm", 0.04 * k, (0.01 * k, 0.0, 0.2))
+    before = forces.ellipses(0.16)
+    with pytest.raises(ValueError, match="left_arm"):
+        forces.add("left_arm", t, tcp)
+    assert forces.ellipses(0.16) == before
+    forces.add("left_arm", 0.20, (0.05, 0.0, 0.2))  # it goes on sampling
+    assert forces.ellipses(0.20)["left_arm"] is not None

@@ -235,30 +235,50 @@ class IntentTracker:
         if not is_finite_real(t):
             raise ValueError(f"t must be a finite number of seconds, got {t!r}")
         dt = 0.0 if self.at is None else max(0.0, t - self.at)
-        self.at = float(t)
         if sample is None or not goals:
+            self.at = float(t)
             return None
-        hand = self._track(sample)
+        stamp, position = _checked_sample(sample)
+        hand, velocity, kept = self._tracked(stamp, position)
         evidence = {}
         for name, points in goals.items():
             places = np.atleast_2d(np.asarray(points, dtype=np.float64))[:, :2]
             value = float(np.max(np.clip(np.asarray(force(places), dtype=np.float64), 0, 1)))
-            evidence[name] = goal_evidence(hand, self._velocity, places, value)
+            evidence[name] = goal_evidence(hand, velocity, places, value)
         belief = self.belief or IntentBelief.uniform(list(goals))
-        self.belief = update_belief(belief, evidence, dt, self.params)
-        return self.belief
+        updated = update_belief(belief, evidence, dt, self.params)  # raises before any change
+        self.at, self.belief = float(t), updated
+        self._sample, self._velocity = kept, velocity
+        return updated
 
-    def _track(self, sample: tuple[float, ArrayLike]) -> FloatArray:
-        """Where the hand is (table plane): the newest sample's position, ``sample`` unless
-        it is no newer than the last one (a late one); its velocity from the last two."""
+    def _tracked(
+        self, stamp: float, position: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[float, FloatArray] | None]:
+        """Where the hand is (table plane), its velocity, and the sample to keep: the new one,
+        unless it is no newer than the last one (a late one counts as that last one)."""
         previous = self._sample
-        stamp, position = float(sample[0]), np.asarray(sample[1], dtype=np.float64)
         if previous is not None and stamp <= previous[0]:
-            return previous[1][:2]
+            return previous[1][:2], self._velocity, previous
+        velocity = self._velocity
         if previous is not None:
-            self._velocity = (position[:2] - previous[1][:2]) / (stamp - previous[0])
-        self._sample = (stamp, position)
-        return position[:2]
+            velocity = (position[:2] - previous[1][:2]) / (stamp - previous[0])
+        return position[:2], velocity, (stamp, position)
+
+
+def _checked_sample(sample: tuple[float, ArrayLike]) -> tuple[float, FloatArray]:
+    """``sample`` as (stamp, position), or ``ValueError`` naming what is wrong with it."""
+    try:
+        stamp, raw = sample
+        position = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"a hand sample is (stamp, position), got {sample!r}") from None
+    if not is_finite_real(stamp) or position.ndim != 1 or position.size < 2:
+        raise ValueError(
+            f"a hand sample is (finite stamp, position of 2 or 3 values), got {sample!r}"
+        )
+    if not np.all(np.isfinite(position)):
+        raise ValueError(f"a hand sample's position must be finite, got {position.tolist()}")
+    return float(stamp), position
 
 
 def belief_message(t: float, agent: str, belief: IntentBelief) -> dict[str, object]:

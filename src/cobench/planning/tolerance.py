@@ -24,7 +24,7 @@ and returns the new state; nothing reads a clock or draws at random.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from cobench.planning.params import PlannerParams
 from cobench.validation import is_finite_real
@@ -72,7 +72,11 @@ class ToleranceParams:
                 f"release_force must be in [0, approach_force={self.approach_force}), "
                 f"got {release!r}"
             )
-        if len(self.prior) != 2 or not all(is_finite_real(v) and v > 0 for v in self.prior):
+        for name in ("prior", "abort_range", "halt_range"):
+            value = getattr(self, name)
+            if not isinstance(value, tuple | list) or len(value) != 2:
+                raise ValueError(f"{name} must be a pair of numbers, got {value!r}")
+        if not all(is_finite_real(v) and v > 0 for v in self.prior):
             raise ValueError(f"prior must be two pseudo-counts > 0, got {self.prior!r}")
         low, high = self.abort_range
         if not all(is_finite_real(v) and 0 <= v <= 1 for v in (low, high)) or low > high:
@@ -141,14 +145,10 @@ def adapted_thresholds(
     low, high = params.abort_range
     soon, late = params.halt_range
     base = PlannerParams() if base is None else base
-    planner = PlannerParams(
-        min_force=base.min_force,
+    planner = replace(
+        base,
         abort_threshold=round(low + (high - low) * p, 6),
         halt_threshold=round(soon + (late - soon) * p, 6),
-        trigger_threshold=base.trigger_threshold,
-        trigger_reading=base.trigger_reading,
-        aggregation=base.aggregation,
-        lookahead=base.lookahead,
     )
     return AdaptedThresholds(planner, p, estimate)
 

@@ -60,9 +60,8 @@ def episode_of(
     variation = replace(person.variation, block_shifts=table)
     drawn = PartnerIntent.draw(rng)
     intent = replace(drawn, compliance=person.compliance, patience=person.patience)
-    config = ScenarioConfig(
-        "fig5", seed=seed + 1000 * session + episode, variation=variation, reading=reading
-    )
+    episode_seed = int(np.random.SeedSequence([seed, session, episode]).generate_state(1)[0])
+    config = ScenarioConfig("fig5", seed=episode_seed, variation=variation, reading=reading)
     return config, intent
 
 
@@ -96,7 +95,8 @@ def play_session(
         config, intent = episode_of(person, seed, session, k, reading)
         with tempfile.TemporaryDirectory(prefix="cobench-session-") as folder:
             traits = motor_traits(config.variation)
-            partner = Partner(traits, np.random.default_rng([config.seed, 1]), intent)
+            # the person's own stream, apart from the one the episode gives their hand
+            partner = Partner(traits, np.random.default_rng([config.seed, 14]), intent)
             episode = Episode(config, Path(folder) / "tree.taskdb", human=partner)
             try:
                 monitor = ToleranceMonitor(episode, params)

@@ -70,7 +70,9 @@ class ToleranceMonitor:
     def finish(self) -> None:
         """End an encounter still under way when the episode ends: the person neither came
         in nor made the robot give way, so it counts as a yield."""
-        if self._encounter is not None and not self._encounter.counted:
+        encounter = self._encounter
+        finished = encounter is not None and _done(self._episode.snapshot(), encounter.role)
+        if encounter is not None and not encounter.counted and not finished:
             self.outcomes.append((float(self._episode.bench.time), Outcome.YIELD))
         self._encounter = None
 

@@ -51,7 +51,8 @@ def _add_run_options(parser: argparse.ArgumentParser, episodes_help: str) -> Non
         default="trail",
         help="how the simulated people read a moving arm: by where it closes in (trail, "
         "default) or by its social force, the ellipse of its gripper's motion (projection: a "
-        "fig5 partner yields a block the arm's ellipse covers); the same people either way",
+        "fig5 partner yields a block the arm's ellipse covers; the other modes' people read "
+        "the arms as before); the same people either way",
     )
 
 

@@ -92,7 +92,7 @@ def analyse_sessions(
     }
     values = {name: {m.name: values_of(rows[name], m.name) for m in measures} for name in rows}
     comparison = compare(values, FIXED, np.random.default_rng([seed, 13])).to_dict()
-    thresholds = [e["abort_threshold"] for s in learned for e in s["episodes"]]
+    thresholds = [e["abort_threshold"] for s in learned for e in s["episodes"][1:]]
     encounters = [o for s in learned for e in s["episodes"] for o in e["encounters"]]
     return {
         "study": "tolerance",

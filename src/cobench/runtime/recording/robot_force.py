@@ -15,6 +15,7 @@ only a demo or a recorded run pays for it; the planner never reads it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -53,9 +54,15 @@ class ArmForces:
 
     def add(self, arm: str, t: float, tcp: ArrayLike) -> None:
         """Take ``arm``'s TCP (world frame, m) at simulated time ``t`` (s): its (x, y) is a
-        sample when it moved faster than ``still_speed`` since the arm's previous TCP. A time
-        not after the previous one (the same tick published again) is left out."""
+        sample when it moved faster than ``still_speed`` in the table plane since the arm's
+        previous TCP. A time not after the previous one (the same tick published again) is
+        left out; a time or a position that is not finite is refused (``ValueError``) and
+        changes nothing."""
         position = np.asarray(tcp, dtype=np.float64)
+        if not math.isfinite(t) or position.shape[-1:] != (3,) or not np.all(np.isfinite(position)):
+            raise ValueError(
+                f"arm {arm!r}: expected a finite time and TCP (x, y, z), got {t!r}, {tcp!r}"
+            )
         last = self._last.get(arm)
         if last is not None and t <= last[0]:
             return
@@ -70,9 +77,10 @@ class ArmForces:
 
 
 def _speed(last: tuple[float, np.ndarray], t: float, position: np.ndarray) -> float:
-    """The TCP's speed (m/s) from the previous ``(time, position)`` to ``position`` at ``t``."""
+    """The TCP's speed (m/s) in the table plane from the previous ``(time, position)`` to
+    ``position`` at ``t``."""
     then, before = last
-    return float(np.linalg.norm(position - before)) / (t - then)
+    return float(np.linalg.norm(position[:2] - before[:2])) / (t - then)
 
 
 def robot_force_message(t: float, ellipses: dict[str, Ellipse | None]) -> dict[str, Any]:

@@ -48,9 +48,11 @@ ELLIPSE_TOPIC = FORCE_TOPIC + "/ellipse"
 DECISION_MSG_TOPIC = DECISION_TOPIC + "/typed"
 TASK_TREE_MSG_TOPIC = TASK_STATE_TOPIC + "/typed"
 INTENT_TOPIC = "/intent/human"
-"""The robot's belief about which role the person heads for, in peer mode: the JSON of
+"""The robot's belief about which role the person heads for (peer mode) or which ready step
+the instructor points at (student mode): the JSON of
 ``cobench.planning.intent.belief_message`` (``{"t", "agent", "probabilities",
-"most_likely"}``), published by the demo and by the planner node with each new belief."""
+"most_likely"}``), published by the demo (both modes) and by the planner node (peer mode)
+with each new belief."""
 
 TYPED_TOPICS: tuple[str, ...] = (
     JOINT_STATES_TOPIC,
