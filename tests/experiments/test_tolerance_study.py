@@ -20,6 +20,8 @@ def test_a_small_study_writes_its_files_and_compares_the_later_episodes(tmp_path
         (0, False), (0, True), (1, False), (1, True),
     ]  # fmt: skip
     assert analysis["compared_episodes"] == 2, "one later episode per session"
+    by = {(s["session"], s["learned"]): s["episodes"][1]["result"]["events"] for s in played}
+    assert analysis["differing_episodes"] == sum(by[(k, False)] != by[(k, True)] for k in (0, 1))
     assert list(analysis["summary"]) == [FIXED, LEARNED]
     assert set(analysis["effects"]) == {LEARNED}
     assert analysis["command"] == "cobench study tolerance --sessions 2 --length 2 --seed 3"

@@ -155,9 +155,13 @@ def test_sigusr1_engages_the_stop(owner: Owner) -> None:
     restore = install_stop_signal(lambda: owner.node.engage("signal"))
     try:
         os.kill(os.getpid(), signal.SIGUSR1)
-        wait_for(lambda: owner.latch.engaged, 5.0, "SIGUSR1 to engage the stop")
+        # the state goes out just after the latch engages: wait for what is read
+        wait_for(
+            lambda: owner.states[-1].get("source") == "signal", 5.0, "SIGUSR1's stop published"
+        )
     finally:
         restore()
+    assert owner.latch.engaged
     assert owner.states[-1]["source"] == "signal"
     assert signal.getsignal(signal.SIGUSR1) is signal.SIG_DFL
 

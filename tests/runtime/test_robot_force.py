@@ -17,12 +17,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from mcap.reader import make_reader
 from prochelpers import wait_for
 
 from cobench.planning import Mode
 from cobench.runtime.bus import InProcessBus
 from cobench.runtime.recording.publisher import STATE_PERIOD, EpisodePublisher
+from cobench.runtime.recording.replay import iter_topic
 from cobench.runtime.recording.topics import (
     EPISODE_TOPICS,
     ROBOT_FORCE_TOPIC,
@@ -241,9 +241,7 @@ def test_a_real_time_episode_publishes_and_records_each_arm_s_force(tmp_path: Pa
     assert drawn  # an arm went to work
     assert drawn <= set(moved)
     assert set(moved) != set(layout.ARM_NAMES)  # and the other one had not moved yet
-    with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        kept = [json.loads(m.data) for _, _, m in reader.iter_messages([ROBOT_FORCE_TOPIC])]
+    kept = [json.loads(data) for data in iter_topic(path, ROBOT_FORCE_TOPIC)]
     assert kept
     for message in kept:
         check_message(message)

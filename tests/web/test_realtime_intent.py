@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from mcap.reader import make_reader
 from prochelpers import wait_for
 
 from cobench.planning.intent import NO_GOAL
 from cobench.runtime.bus import InProcessBus
+from cobench.runtime.recording.replay import iter_topic
 from cobench.scenarios.config import ScenarioResult
 from cobench.scenarios.realtime import INTENT_TOPIC, RealTimeEpisode, RealTimeOptions
 
@@ -69,9 +69,7 @@ def play(
 
 def recorded(path: Path, topic: str) -> list[dict[str, Any]]:
     """The JSON messages of ``topic`` in the MCAP file at ``path``, in log time order."""
-    with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        return [json.loads(message.data) for _, _, message in reader.iter_messages([topic])]
+    return [json.loads(data) for data in iter_topic(path, topic)]
 
 
 def is_subsequence(part: list[Any], whole: list[Any]) -> bool:

@@ -18,7 +18,7 @@ import numpy as np
 from cobench.planning import ForceFn, Mode, other_agents_force, read_task_view
 from cobench.planning.intent import IntentBelief, IntentParams, IntentTracker, brier_score
 from cobench.runtime.executive import zero_force
-from cobench.scenarios.robot import CUE_PERIOD, ROBOT
+from cobench.scenarios.robot import CUE_PERIOD, ROBOT, places_of
 from cobench.tasks import Status, snapshot_node
 
 if TYPE_CHECKING:
@@ -102,12 +102,8 @@ class IntentInput:
         """Each of ``goals`` (goal -> its skill nodes) -> where those skills work (K, 2); a
         goal none of whose skills has a place is left out."""
         regions = self._episode.regions
-        places = {}
-        for goal, nodes in goals.items():
-            points = [p for p in (regions(node)[:, :2] for node in nodes) if len(p)]
-            if points:
-                places[goal] = np.concatenate(points)
-        return places
+        found = {goal: places_of(regions, nodes) for goal, nodes in goals.items()}
+        return {goal: points for goal, points in found.items() if points is not None}
 
 
 def _acting(p: float) -> float:

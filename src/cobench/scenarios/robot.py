@@ -4,8 +4,10 @@ it confirms skills with, and its social force estimator's parameters."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
+
+import numpy as np
 
 from cobench.planning import Mode, RolePlanner, read_task_view
 from cobench.robot.controller import ArmController
@@ -156,6 +158,13 @@ def social_force_params(config: ScenarioConfig) -> SocialForceParams:
     """The estimator's parameters for ``config`` (its force reading's window, axes, lead and
     ellipse floor)."""
     return config.reading.estimator
+
+
+def places_of(regions: Callable[[str], np.ndarray], nodes: Iterable[str]) -> np.ndarray | None:
+    """Where the skills of ``nodes`` work, in the table plane ((K, 2), from ``regions``, node
+    -> its keyframe positions); None when none of them has a place."""
+    points = [p for p in (regions(node)[:, :2] for node in nodes) if len(p)]
+    return np.concatenate(points) if points else None
 
 
 def plans_of(snapshot: Mapping[str, Any]) -> dict[str, NodePlan]:

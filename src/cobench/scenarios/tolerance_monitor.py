@@ -22,7 +22,7 @@ from cobench.planning.tolerance import (
     ToleranceParams,
     follow_encounter,
 )
-from cobench.scenarios.robot import CUE_PERIOD, ROBOT
+from cobench.scenarios.robot import CUE_PERIOD, ROBOT, places_of
 from cobench.tasks import Status, snapshot_node
 
 if TYPE_CHECKING:
@@ -92,16 +92,12 @@ class ToleranceMonitor:
         """The person's force on ``role``'s undone skills (the largest over where they
         work); None when none of them has a place."""
         episode = self._episode
-        nodes = [
-            node
-            for node, plan in episode.plans.items()
-            if plan.role == role and not _done(snapshot, node)
-        ]
-        points = [p for p in (episode.regions(node)[:, :2] for node in nodes) if len(p)]
-        if not points:
+        nodes = (n for n, plan in episode.plans.items() if plan.role == role)
+        points = places_of(episode.regions, (n for n in nodes if not _done(snapshot, n)))
+        if points is None:
             return None
         force = other_agents_force(episode.field, ROBOT, now=t)
-        values = np.asarray(force(np.concatenate(points)), dtype=np.float64)
+        values = np.asarray(force(points), dtype=np.float64)
         return float(np.clip(values.max(), 0.0, 1.0))
 
 

@@ -93,6 +93,12 @@ def analyse_sessions(
     values = {name: {m.name: values_of(rows[name], m.name) for m in measures} for name in rows}
     comparison = compare(values, FIXED, np.random.default_rng([seed, 13])).to_dict()
     thresholds = [e["abort_threshold"] for s in learned for e in s["episodes"][1:]]
+    pairs = zip(
+        (e for s in fixed for e in s["episodes"][1:]),
+        (e for s in learned for e in s["episodes"][1:]),
+        strict=True,
+    )
+    differing = sum(f["result"]["events"] != g["result"]["events"] for f, g in pairs)
     encounters = [o for s in learned for e in s["episodes"] for o in e["encounters"]]
     return {
         "study": "tolerance",
@@ -102,6 +108,7 @@ def analyse_sessions(
         "length": length,
         "seed": seed,
         "compared_episodes": len(rows[FIXED]),
+        "differing_episodes": differing,
         "metrics": [m.to_dict() for m in measures],
         "summary": comparison["summary"],
         "effects": comparison["effects"],
@@ -123,7 +130,8 @@ def results_markdown(analysis: Mapping[str, Any]) -> str:
     lines = [
         f"`{analysis['command']}`: {analysis['sessions']} sessions of {analysis['length']} fig5 "
         f"episodes, each with one person; {analysis['compared_episodes']} later episodes "
-        "compared, paired (the first of each session is the same under both).",
+        "compared, paired (the first of each session is the same under both); "
+        f"{analysis['differing_episodes']} of them played differently.",
         "",
         "| condition | " + " | ".join(labels[n] for n in names) + " |",
         "|---|" + "---|" * len(names),
