@@ -18,16 +18,23 @@ from cobench.scenarios.figures import PeerScenario
 from cobench.scenarios.registry import ScenarioSpec, register, scenario
 
 
-def test_the_suite_is_the_papers_three_figures() -> None:
-    assert list(registry.REGISTRY) == ["fig4", "fig5", "fig6"]
-    assert SCENARIOS == {"fig4": Mode.STUDENT, "fig5": Mode.PEER, "fig6": Mode.INSTRUCTOR}
+def test_the_suite_is_the_papers_three_figures_and_the_person_who_changes_role() -> None:
+    assert list(registry.REGISTRY) == ["fig4", "fig5", "fig6", "roles"]
+    assert SCENARIOS == {
+        "fig4": Mode.STUDENT,
+        "fig5": Mode.PEER,
+        "fig6": Mode.INSTRUCTOR,
+        "roles": Mode.STUDENT,
+    }
     assert MODE_SCENARIOS == {Mode.STUDENT: "fig4", Mode.PEER: "fig5", Mode.INSTRUCTOR: "fig6"}
     assert scenario("fig5").robot_start == 1.0
     assert registry.for_mode(Mode.INSTRUCTOR).name == "fig6"
 
 
 def test_an_unknown_scenario_is_refused_naming_the_suite() -> None:
-    with pytest.raises(ValueError, match=r"unknown scenario 'fig7'.*\['fig4', 'fig5', 'fig6'\]"):
+    with pytest.raises(
+        ValueError, match=r"unknown scenario 'fig7'.*\['fig4', 'fig5', 'fig6', 'roles'\]"
+    ):
         ScenarioConfig("fig7")
     with pytest.raises(ValueError, match="unknown scenario"):
         scenario("")

@@ -87,13 +87,22 @@ class Policy(StrEnum):
     Bayesian filter over their hand's motion and social force (``cobench.planning.intent``),
     instead of reading the force itself."""
 
+    ROLES = "roles"
+    """Beyond the paper, every mode: the paper's planner whose mode is not fixed: the robot
+    infers the role the person takes (instructor, partner or student) from what it sees them
+    do and switches to the mode that answers it, with hysteresis
+    (``cobench.planning.roles``)."""
+
 
 INSTRUCTOR_ONLY: frozenset[Policy] = frozenset({Policy.FULL_DEMO, Policy.NO_DEMO})
 """Policies that only the instructor mode has (they change how lessons are shown)."""
 
 
 EXTENSIONS: Mapping[Policy, frozenset[Mode]] = MappingProxyType(
-    {Policy.INTENT: frozenset({Mode.PEER, Mode.STUDENT})}
+    {
+        Policy.INTENT: frozenset({Mode.PEER, Mode.STUDENT}),
+        Policy.ROLES: frozenset(Mode),
+    }
 )
 """The policies that go beyond the paper, with the modes they exist in: measured against the
 paper's planner in studies of their own, not among the baselines."""
@@ -500,6 +509,8 @@ class ScenarioResult:
             rate...), for analyses by kind of person; empty for a person from outside.
         intent: under the intent policy, the calibration of the robot's beliefs against
             the person's true role (``cobench.scenarios.intent.score_beliefs``); else empty.
+        roles: under the roles policy, the robot's mode switches and the cues it saw, and
+            in the roles scenario how it followed the person's changes of role; else empty.
     """
 
     config: ScenarioConfig
@@ -513,9 +524,11 @@ class ScenarioResult:
     timeline: Sequence[Any] = ()
     person: Mapping[str, Any] = field(default_factory=dict)
     intent: Mapping[str, Any] = field(default_factory=dict)
+    roles: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
-        """The object ``cobench run ... --json`` prints (``intent`` only when there is one)."""
+        """The object ``cobench run ... --json`` prints (``intent`` and ``roles`` only when
+        there is one)."""
         return {
             "scenario": self.config.scenario,
             "mode": self.config.mode.value,
@@ -542,4 +555,5 @@ class ScenarioResult:
             ],
             "person": dict(self.person),
             **({"intent": dict(self.intent)} if self.intent else {}),
+            **({"roles": dict(self.roles)} if self.roles else {}),
         }

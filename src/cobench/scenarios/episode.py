@@ -49,6 +49,7 @@ from cobench.scenarios.baselines import robot_input
 from cobench.scenarios.config import (
     CONFLICT_DISTANCE,
     EpisodeMetrics,
+    Policy,
     ScenarioConfig,
     ScenarioResult,
     Variation,
@@ -73,10 +74,12 @@ from cobench.scenarios.robot import (
     ROBOT,
     TASK,
     lesson_order,
+    planner_mode,
     plans_of,
     robot_executive,
     social_force_params,
 )
+from cobench.scenarios.role_monitor import RoleMonitor
 from cobench.scenarios.sight import PersonSight
 from cobench.scene import layout
 from cobench.sim.separation import ProximitySensor
@@ -246,6 +249,11 @@ class Episode:
             self.human = self.hooks.initialize_episode(self)
         self.robot_input = robot_input(self)
         """What the robot's planner reads or is told each tick, as the policy says."""
+        self.role_monitor = (
+            RoleMonitor(self, planner_mode(config)) if config.policy is Policy.ROLES else None
+        )
+        """Under the roles policy, what infers the person's role and switches the robot's
+        mode; else ``None``."""
         self.sight = PersonSight(bench)
         self.body = HandBody(bench, self.human.name, self.person_rng)
         self._next_look = 0.0
@@ -311,6 +319,18 @@ class Episode:
         if not isinstance(self.human, RemotePerson):
             raise ValueError("this episode's human is scripted; start it with human='remote'")
         self.human.command(position)
+
+    def tell_mode(self, mode: str | None) -> None:
+        """The tablet's choice of the robot's mode (``student``, ``peer``, ``instructor``),
+        held until ``None`` hands it back to inference, carried out at once. ``ValueError``
+        (nothing changed) unless the episode runs the roles policy, or on an unknown mode."""
+        monitor = self.role_monitor
+        if monitor is None:
+            raise ValueError(
+                f"the robot's mode is fixed under the {self.config.policy.value} policy; "
+                "only the roles policy takes a mode from the tablet"
+            )
+        monitor.tell(stamp_seconds(self.bench.time), mode)
 
     @property
     def traits(self) -> MotorTraits:
@@ -440,6 +460,8 @@ class Episode:
                 self.events.append(event)
                 if event["type"] == "protective_stop":
                     self.protective_stops += 1
+            if self.role_monitor is not None:
+                self.role_monitor(t)
         self._intrusions(t)
         if not self._robot_working():
             self.idle_time += TICK
@@ -494,6 +516,8 @@ class Episode:
             self._last_sample = stamp
             self._delivered_at = t
             self.field.add(HUMAN, stamp, hand[:2])
+            if self.role_monitor is not None:
+                self.role_monitor.sample(stamp, hand)
             if self.on_sample is not None:
                 self.on_sample(HUMAN, stamp, hand[:2])
 
@@ -620,6 +644,7 @@ class Episode:
             timeline=activities,
             person=self.hooks.person(self),
             intent=self.hooks.intent(self),
+            roles=self.hooks.roles(self),
         )
 
 

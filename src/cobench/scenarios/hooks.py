@@ -75,6 +75,12 @@ class ScenarioHooks:
         intent policy; nothing by default)."""
         return {}
 
+    def roles(self, episode: Episode) -> dict[str, Any]:
+        """Under the roles policy, the robot's mode switches and the cues it saw; nothing
+        otherwise."""
+        monitor = episode.role_monitor
+        return {} if monitor is None else monitor.summary()
+
     def learned_order(self, episode: Episode) -> tuple[str, ...]:
         """What the robot learned to prefer (a student's order); nothing by default."""
         return ()

@@ -145,3 +145,12 @@ register(
         "the robot teaching in staged demonstrations (paper Fig. 6)",
     )
 )
+register(
+    ScenarioSpec(
+        "roles",
+        Mode.STUDENT,
+        0.0,
+        "cobench.scenarios.changing_roles:RolesScenario",
+        "one person who changes role mid-task: learns a step, teaches one, works alongside",
+    )
+)

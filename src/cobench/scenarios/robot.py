@@ -84,8 +84,9 @@ def lesson_check(state: Callable[[], predicates.WorldState]) -> Callable[[str], 
 
 
 def lesson_order(config: ScenarioConfig) -> tuple[str, ...] | None:
-    """What the robot teaches, in order (instructor), or its preferred order (``None``)."""
-    if config.order is None and config.mode is Mode.INSTRUCTOR:
+    """What the robot teaches, in order (instructor, or a robot whose mode may become it),
+    or its preferred order (``None``)."""
+    if config.order is None and (config.mode is Mode.INSTRUCTOR or config.policy is Policy.ROLES):
         return FIG6_LESSONS
     return config.order
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,10 @@ from cobench.scenarios.config import ARM_READINGS
 
 TOLERANCE = "tolerance"
 """The built-in study of sessions (learned tolerance) rather than of cells."""
+
+ROLES = "roles"
+"""The built-in study of the inferred role: the roles scenario and the paper's, each under
+the fixed and the inferred mode."""
 
 
 def _add_run_options(parser: argparse.ArgumentParser, episodes_help: str) -> None:
@@ -84,7 +88,7 @@ def add_parser(commands: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "same files as cobench experiment into --out.",
     )
     study.add_argument(
-        "study", help=f"a built-in study ({'|'.join([*STUDIES, TOLERANCE])}) or a study file"
+        "study", help=f"a built-in study ({'|'.join([*STUDIES, TOLERANCE, ROLES])}) or a study file"
     )
     _add_run_options(study, "episodes per cell (default: the study's)")
     study.add_argument(
@@ -142,47 +146,92 @@ def _show(args: argparse.Namespace, outcome: StudyOutcome) -> int:
     return 0
 
 
-def tolerance_main(args: argparse.Namespace) -> int:
-    """``cobench study tolerance``: sessions with one person each, the peer's thresholds
-    fixed and learned (``cobench.apps.experiments.tolerance``)."""
-    from cobench.apps.experiments.tolerance import run_tolerance_study
-
-    unsupported = [
-        flag
-        for flag, given in (
-            ("--episodes", args.episodes is not None),
-            ("--cluster", args.cluster is not None),
-            ("--report", args.report),
-            ("--hand", args.hand != "model"),
-            ("--people", args.people != "trail"),
-        )
-        if given
-    ]
+def _refused(name: str, given: Mapping[str, bool], takes: str) -> bool:
+    """Whether options that do not apply to the study ``name`` were given (said on stderr)."""
+    unsupported = [flag for flag, present in given.items() if present]
     if unsupported:
         print(
-            f"cobench study {TOLERANCE}: error: {', '.join(unsupported)} do not apply to it; "
-            "it takes --sessions, --length, --seed, --jobs, --out, --json",
+            f"cobench study {name}: error: {', '.join(unsupported)} do not apply to it; "
+            f"it takes {takes}",
             file=sys.stderr,
         )
-        return 2
-    out = args.out if args.out is not None else Path("experiments-out") / TOLERANCE
+    return bool(unsupported)
+
+
+def _common_flags(args: argparse.Namespace) -> dict[str, bool]:
+    """The run options the studies of their own (tolerance, roles) do not take."""
+    return {
+        "--cluster": args.cluster is not None,
+        "--report": args.report,
+        "--hand": args.hand != "model",
+        "--people": args.people != "trail",
+    }
+
+
+def _own_study(
+    name: str, args: argparse.Namespace, run: Callable[[Path], dict[str, Any]], files: str
+) -> int:
+    """Run a study of its own into ``--out`` (default ``experiments-out/NAME``) and print its
+    results (or its ``study.json`` with ``--json``); 2 on a bad argument."""
+    out = args.out if args.out is not None else Path("experiments-out") / name
     try:
-        analysis = run_tolerance_study(
-            out,
-            sessions=40 if args.sessions is None else args.sessions,
-            length=5 if args.length is None else args.length,
-            seed=args.seed,
-            jobs=args.jobs,
-        )
+        analysis = run(out)
     except ValueError as error:
-        print(f"cobench study {TOLERANCE}: error: {error}", file=sys.stderr)
+        print(f"cobench study {name}: error: {error}", file=sys.stderr)
         return 2
     if args.json:
         print(json.dumps(analysis, allow_nan=False))
     else:
         print((out / "results.md").read_text(encoding="utf-8"), end="")
-        print(f"(study.json, sessions.json and results.md in {out})")
+        print(f"({files} in {out})")
     return 0
+
+
+def tolerance_main(args: argparse.Namespace) -> int:
+    """``cobench study tolerance``: sessions with one person each, the peer's thresholds
+    fixed and learned (``cobench.apps.experiments.tolerance``)."""
+    from cobench.apps.experiments.tolerance import run_tolerance_study
+
+    flags = {"--episodes": args.episodes is not None, **_common_flags(args)}
+    if _refused(TOLERANCE, flags, "--sessions, --length, --seed, --jobs, --out, --json"):
+        return 2
+    return _own_study(
+        TOLERANCE,
+        args,
+        lambda out: run_tolerance_study(
+            out,
+            sessions=40 if args.sessions is None else args.sessions,
+            length=5 if args.length is None else args.length,
+            seed=args.seed,
+            jobs=args.jobs,
+        ),
+        "study.json, sessions.json and results.md",
+    )
+
+
+def roles_main(args: argparse.Namespace) -> int:
+    """``cobench study roles``: the robot's mode fixed and inferred from the person, in the
+    roles scenario and the paper's (``cobench.apps.experiments.roles``)."""
+    from cobench.apps.experiments.roles import run_roles_study
+
+    flags = {
+        "--sessions": args.sessions is not None,
+        "--length": args.length is not None,
+        **_common_flags(args),
+    }
+    if _refused(ROLES, flags, "--episodes, --seed, --jobs, --out, --json"):
+        return 2
+    return _own_study(
+        ROLES,
+        args,
+        lambda out: run_roles_study(
+            out,
+            episodes=40 if args.episodes is None else args.episodes,
+            seed=args.seed,
+            jobs=args.jobs,
+        ),
+        "study.json, episodes.json and results.md",
+    )
 
 
 def main(args: argparse.Namespace) -> int:
@@ -200,6 +249,8 @@ def study_main(args: argparse.Namespace) -> int:
     """Run the study ``args`` name; 0 when it ran, 2 on a bad argument."""
     if args.study == TOLERANCE:
         return tolerance_main(args)
+    if args.study == ROLES:
+        return roles_main(args)
     if args.sessions is not None or args.length is not None:
         print(
             f"cobench study: error: --sessions and --length apply to the {TOLERANCE} study "

@@ -223,6 +223,28 @@ def run_jobs(
     return {job.key: stored[job.key] for job in checked}
 
 
+def output_folder(out_dir: str | os.PathLike[str]) -> Path:
+    """``out_dir`` as the folder a study writes into; ``ValueError`` if a file is in the way
+    (checked before anything is played)."""
+    out = Path(out_dir)
+    blocking = file_in_the_way(out)
+    if blocking is not None:
+        raise ValueError(f"{blocking} is a file; expected a directory for the study's output")
+    return out
+
+
+def map_in_workers(
+    play: Callable[[Any], dict[str, Any]], work: Sequence[Any], jobs: int | None
+) -> list[dict[str, Any]]:
+    """``play`` of every item of ``work``, in order: in this process with ``jobs == 1``, else
+    in a pool of ``jobs`` worker processes (``None``: one per core); ``play`` must be a
+    module-level function."""
+    if jobs == 1:
+        return [play(item) for item in work]
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        return list(pool.map(play, work))
+
+
 def check_int(name: str, value: object, minimum: int) -> int:
     """``value`` if it is an int (not a bool) >= ``minimum``; else ``ValueError`` naming it."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:

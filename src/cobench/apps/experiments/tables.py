@@ -7,7 +7,7 @@ whose paired difference to the reference has a Holm-adjusted p below 0.05.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from cobench.apps.experiments.analysis import SIGNIFICANT
@@ -84,3 +84,25 @@ def terminal_table(mode: Mapping[str, Any], width: int = 14) -> str:
                 values.append(_figure(summary["mean"], metric["unit"]))
         rows.append(f"{policy[:18]:<18}" + "".join(f"{v:>{width + 1}}" for v in values))
     return "\n".join(rows)
+
+
+def condition_rows(
+    summary: Mapping[str, Mapping[str, Any]], metrics: Sequence[Mapping[str, Any]]
+) -> list[str]:
+    """A Markdown table of two or more conditions: one row each, the mean of every metric
+    with its 95 % interval (``-`` where there is none)."""
+    names = [metric["name"] for metric in metrics]
+    lines = [
+        "| condition | " + " | ".join(str(metric["label"]) for metric in metrics) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for condition, by_metric in summary.items():
+        cells = []
+        for name in names:
+            found = by_metric.get(name)
+            if not found or found.get("mean") is None:
+                cells.append("-")
+            else:
+                cells.append(f"{found['mean']:.3g} [{found['low']:.3g}, {found['high']:.3g}]")
+        lines.append(f"| {condition} | " + " | ".join(cells) + " |")
+    return lines

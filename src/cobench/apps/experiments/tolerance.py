@@ -15,17 +15,15 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cobench.apps.experiments.analysis import findings
-from cobench.apps.experiments.engine import check_int
+from cobench.apps.experiments.engine import check_int, map_in_workers, output_folder
 from cobench.apps.experiments.measures import measures_of, values_of
 from cobench.apps.experiments.statistics import compare
-from cobench.paths import file_in_the_way
+from cobench.apps.experiments.tables import condition_rows
 from cobench.planning import Mode
 from cobench.planning.tolerance import Outcome
 from cobench.scenarios.sessions import play_session
@@ -56,16 +54,9 @@ def run_tolerance_study(
     check_int("seed", seed, 0)
     if jobs is not None:
         check_int("jobs", jobs, 1)
-    out = Path(out_dir)
-    blocking = file_in_the_way(out)
-    if blocking is not None:
-        raise ValueError(f"{blocking} is a file; expected a directory for the study's output")
+    out = output_folder(out_dir)
     work = [(seed, s, length, learned) for learned in (False, True) for s in range(sessions)]
-    if jobs == 1:
-        played = [_play(item) for item in work]
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            played = list(pool.map(_play, work))
+    played = map_in_workers(_play, work, jobs)
     fixed = [s for s in played if not s["learned"]]
     learned = [s for s in played if s["learned"]]
     analysis = analyse_sessions(fixed, learned, seed=seed, length=length)
@@ -125,26 +116,14 @@ def analyse_sessions(
 def results_markdown(analysis: Mapping[str, Any]) -> str:
     """The comparison as markdown: a table of the two conditions' means with intervals, the
     findings, and how far the thresholds moved."""
-    names = [m["name"] for m in analysis["metrics"]]
-    labels = {m["name"]: m["label"] for m in analysis["metrics"]}
     lines = [
         f"`{analysis['command']}`: {analysis['sessions']} sessions of {analysis['length']} fig5 "
         f"episodes, each with one person; {analysis['compared_episodes']} later episodes "
         "compared, paired (the first of each session is the same under both); "
         f"{analysis['differing_episodes']} of them played differently.",
         "",
-        "| condition | " + " | ".join(labels[n] for n in names) + " |",
-        "|---|" + "---|" * len(names),
+        *condition_rows(analysis["summary"], analysis["metrics"]),
     ]
-    for condition, by_metric in analysis["summary"].items():
-        cells = []
-        for name in names:
-            found = by_metric.get(name)
-            if not found or found.get("mean") is None:
-                cells.append("-")
-            else:
-                cells.append(f"{found['mean']:.3g} [{found['low']:.3g}, {found['high']:.3g}]")
-        lines.append(f"| {condition} | " + " | ".join(cells) + " |")
     lines += ["", *(f"- {line}" for line in analysis["findings"]), ""]
     moved = analysis["learned_abort_threshold"]
     seen = analysis["encounters"]

@@ -188,6 +188,52 @@ class CooperativeExecutive:
         self._apply_holds(t)
         return self.events[start:]
 
+    # -- the mode -------------------------------------------------------------------------
+
+    def set_mode(self, mode: Mode | str, t: float, reason: str = "") -> list[Event]:
+        """Run the planner in ``mode`` from ``t`` on (a robot whose mode is inferred, or told
+        on the tablet); returns the events it produced, a ``mode`` event last (none when the
+        mode is the one running).
+
+        Student and peer both execute task steps, so a switch between them keeps the held
+        role and the step under way. A switch into or out of instructor mode does not carry
+        over: a lesson is not the step, and a step under way is not a lesson. The arms stop
+        what they were doing and go back to rest, the held role is released, and the new
+        mode's planner decides at once. ``ValueError`` (nothing changed) on an unknown mode.
+        """
+        try:
+            new = Mode(mode)
+        except ValueError:
+            raise ValueError(
+                f"mode must be one of {[m.value for m in Mode]}, got {mode!r}"
+            ) from None
+        old = self.planner.mode
+        if new is old:
+            return []
+        if not math.isfinite(t):
+            raise ValueError(f"t must be a finite number of seconds, got {t!r}")
+        self._t = t = max(float(t), self._t)  # later ticks may not go back before it
+        start = len(self.events)
+        if Mode.INSTRUCTOR in (old, new):
+            for arm, job in list(self._jobs.items()):
+                if job.executor.active and job.work is not Work.RETREAT:
+                    job.executor.abort(t)
+                    self._event("abort", job.node, arm=arm, reason=f"now {new.value} mode")
+                    self._retreat(arm, job.node, t)
+            view = self._task_view(self.tree.snapshot())
+            held = next((r.id for r in view.roles if not r.done and self.agent in r.owners), None)
+            if held is not None:
+                self._request("release", held, reason=f"now {new.value} mode")
+            self._watching.clear()
+            self._armed.clear()
+            self._next_round.clear()
+            self._anchors.clear()
+        self._halted = False
+        self.planner = RolePlanner(new, self.planner.params)
+        self._next_decision = -math.inf
+        self._event("mode", None, mode=new.value, previous=old.value, reason=reason)
+        return self.events[start:]
+
     # -- holds ----------------------------------------------------------------------------
 
     def _apply_holds(self, t: float) -> None:

@@ -10,6 +10,8 @@ as done once the tablet shows it done.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from cobench.scenarios.people.knowledge import (
@@ -37,13 +39,17 @@ class Instructor(Person):
         traits: MotorTraits,
         rng: np.random.Generator,
         order: tuple[str, ...] | None = None,
+        homes: Mapping[str, np.ndarray] | None = None,
     ) -> None:
         super().__init__("instructor", traits, rng)
         self.approach = traits.draw_side(rng)
         self.order: tuple[str, ...] | None = order
         self._index = 0
-        self._homes: dict[str, np.ndarray] = {}
+        self._homes: dict[str, np.ndarray] = {} if homes is None else dict(homes)
+        """Where the arms rest, by role (seen at the first view unless given: a person who
+        saw the arms at rest before knows it)."""
         self._tries = 0
+        self._told = False
 
     @property
     def step(self) -> str | None:
@@ -53,11 +59,14 @@ class Instructor(Person):
 
     def decide(self, view: PersonView) -> None:
         tablet = view.tablet
-        if not self._homes:  # the first view: where the arms rest, and the order meant
-            self._homes = arm_homes(view, tablet.roles)
+        if self.order is None or not self._homes or not self._told:
+            # the first view: where the arms rest, and the order meant
+            if not self._homes:
+                self._homes = arm_homes(view, tablet.roles)
             if self.order is None:
                 self.order = draw_valid_order(tablet, self.rng)
             self.report("intent", None, order=list(self.order))
+            self._told = True
         while self.step is not None and tablet.done(self.step):
             self._index += 1  # done (by the robot, or before it was shown): the next one
             self.state = "next"

@@ -1,0 +1,139 @@
+"""A robot whose mode follows the person's role (the roles policy), end to end on the
+simulator: in the roles scenario one person learns a step, teaches one and works alongside,
+and the inferring robot follows them where the paper's fixed student cannot; in the paper's
+own scenarios, where nobody changes role, it rarely switches; the tablet can set the mode."""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import pytest
+
+from cobench.planning import Mode
+from cobench.scenarios import ScenarioConfig, run_scenario
+from cobench.scenarios.changing_roles import following
+from cobench.scenarios.config import Policy, ScenarioResult
+from cobench.scenarios.episode import Episode
+
+SEEDS = range(6)
+
+
+@functools.cache
+def played(scenario: str, seed: int, policy: Policy) -> ScenarioResult:
+    return run_scenario(ScenarioConfig(scenario, seed=seed, policy=policy))
+
+
+def _phase(event_t: float, phase: str) -> dict[str, object]:
+    return {"t": event_t, "agent": "human", "type": "phase", "node": None, "phase": phase}
+
+
+def _mode(event_t: float, mode: str) -> dict[str, object]:
+    return {"t": event_t, "agent": "robot", "type": "mode", "node": None, "mode": mode}
+
+
+def test_following_measures_each_phase_from_its_start() -> None:
+    events = [
+        _phase(0.0, "learn"),
+        _mode(6.5, "instructor"),
+        _phase(20.0, "teach"),
+        _phase(30.0, "work"),
+        _mode(31.0, "peer"),
+        _phase(40.0, "finish"),
+    ]
+    found = following(events, Mode.STUDENT, end=50.0)
+    assert [(p["phase"], p["followed"], p["latency"]) for p in found["phases"]] == [
+        ("learn", True, 6.5),
+        ("teach", False, None),  # the robot stayed an instructor while taught
+        ("work", True, 1.0),
+        ("finish", False, None),
+    ]
+    assert found["phases_counted"] == 3, "the fallback phase is not counted"
+    assert found["phases_followed"] == 2
+    assert found["mean_switch_latency"] == pytest.approx(3.75)
+    already = following([_phase(0.0, "teach")], Mode.STUDENT, end=5.0)
+    assert already["phases"][0]["latency"] == 0.0, "in the answering mode from the start"
+
+
+@pytest.mark.slow
+def test_the_inferring_robot_follows_a_person_who_changes_role() -> None:
+    results = [played("roles", seed, Policy.ROLES) for seed in SEEDS]
+    followed = sum(r.roles["phases_followed"] for r in results)
+    counted = sum(r.roles["phases_counted"] for r in results)
+    assert counted >= 3 * len(results) - 1, "nearly every person reaches all three phases"
+    assert followed >= 0.8 * counted
+    assert sum(r.completed for r in results) >= len(results) - 1
+    for result in results:
+        switches = [e for e in result.events if e["type"] == "mode"]
+        assert switches, "a robot that starts a student must switch to teach the learner"
+        assert switches[0]["mode"] == "instructor"
+        assert all(e["source"] == "inferred" for e in switches)
+        latencies = [p["latency"] for p in result.roles["phases"] if p["latency"] is not None]
+        assert all(0 <= latency < 20 for latency in latencies)
+
+
+@pytest.mark.slow
+def test_a_robot_whose_mode_is_fixed_cannot_follow_and_finishes_later_or_not_at_all() -> None:
+    fixed = [played("roles", seed, Policy.SOCIAL) for seed in SEEDS]
+    inferred = [played("roles", seed, Policy.ROLES) for seed in SEEDS]
+    for result in fixed:
+        assert not [e for e in result.events if e["type"] == "mode"]
+        wanted = {p["phase"]: p["followed"] for p in result.roles["phases"]}
+        assert wanted["learn"] is False
+        assert wanted.get("work", False) is False
+
+    def time(r: ScenarioResult) -> float:
+        return r.metrics.completion_time if r.completed else r.config.max_time
+
+    assert sum(map(time, inferred)) < sum(map(time, fixed))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["fig4", "fig5", "fig6"])
+def test_where_nobody_changes_role_the_inference_rarely_switches(scenario: str) -> None:
+    results = [played(scenario, seed, Policy.ROLES) for seed in SEEDS]
+    switched = [r.config.seed for r in results if r.roles["switches"]]
+    assert len(switched) <= 1, f"{scenario}: switched in episodes {switched}"
+
+
+def test_the_paper_planner_has_no_role_inference_and_refuses_a_mode_from_the_tablet(
+    tmp_path: Path,
+) -> None:
+    episode = Episode(ScenarioConfig("fig5", seed=0), tmp_path / "tree.sqlite")
+    try:
+        assert episode.role_monitor is None
+        with pytest.raises(ValueError, match="only the roles policy"):
+            episode.tell_mode("student")
+        for _ in range(200):
+            episode.step()
+        result = episode.result()
+    finally:
+        episode.close()
+    assert not result.roles
+    assert "roles" not in result.to_dict()
+
+
+def test_the_tablet_sets_the_mode_and_pins_it_until_it_hands_it_back(tmp_path: Path) -> None:
+    episode = Episode(ScenarioConfig("roles", seed=0, policy=Policy.ROLES), tmp_path / "t.sqlite")
+    try:
+        episode.step()
+        episode.tell_mode("student")  # the mode it runs: pinned, nothing to switch
+        with pytest.raises(ValueError, match="mode must be one of"):
+            episode.tell_mode("teacher")
+        while episode.bench.time < 25.0 and episode.step():
+            pass  # the learner waits to be shown: inference alone switches within 10 s
+        assert not [e for e in episode.events if e["type"] == "mode"]
+        episode.tell_mode(None)
+        while episode.bench.time < 40.0 and episode.step():
+            pass
+        inferred = [e for e in episode.events if e["type"] == "mode"]
+        assert inferred, "back to inference, the robot follows the person again"
+        assert (inferred[0]["mode"], inferred[0]["source"]) == ("instructor", "inferred")
+        assert inferred[0]["t"] < 35.0
+        before = episode.robot.planner.mode  # type: ignore[attr-defined]
+        episode.tell_mode("peer")
+        told = [e for e in episode.events if e["type"] == "mode"][-1]
+        assert (told["mode"], told["previous"], told["source"]) == ("peer", before, "tablet")
+        assert episode.robot.planner.mode is Mode.PEER  # type: ignore[attr-defined]
+    finally:
+        episode.close()
