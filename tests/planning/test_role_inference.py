@@ -39,6 +39,9 @@ HZ = 30
 FAR = np.array([[0.5, 0.5]])
 """A place a step works, well clear of a hand near the origin."""
 
+HERE = np.array([[0.02, 0.0]])
+"""A place of a step nobody has taken, under a hand sweeping about the origin."""
+
 cues = st.sampled_from(list(Cue))
 modes = st.sampled_from(list(Mode))
 steps = st.lists(st.tuples(st.floats(0.0, 500.0), cues), max_size=40)
@@ -522,10 +525,29 @@ def test_holding_a_role_is_working_whatever_the_hand_does(
 def test_a_hand_sweeping_over_a_small_span_is_pointing(arms_moving: bool) -> None:
     params = CueParams()
     times, positions = sweep()
-    reading = read_cue(2.0, times, positions, holds_role=False, places=FAR, arms_moving=arms_moving)
+    reading = read_cue(
+        2.0,
+        times,
+        positions,
+        holds_role=False,
+        places=FAR,
+        offered=HERE,
+        arms_moving=arms_moving,
+    )
     assert reading.cue is Cue.POINTING
     assert reading.reversals >= params.min_reversals
     assert reading.span <= params.max_span
+
+
+def test_a_sweep_points_only_over_a_step_that_counts() -> None:
+    # pushing a block to and fro at the lesson's place sweeps as well: no pointing there
+    times, positions = sweep()
+    for offered in (None, FAR):
+        reading = read_cue(
+            2.0, times, positions, holds_role=False, places=HERE, offered=offered, arms_moving=True
+        )
+        assert reading.reversals >= CueParams().min_reversals
+        assert reading.cue is Cue.OTHER
 
 
 def test_a_sweep_along_any_axis_is_pointing() -> None:
@@ -533,7 +555,15 @@ def test_a_sweep_along_any_axis_is_pointing() -> None:
     angle = np.deg2rad(35)
     rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
     turned = positions @ rotation.T + np.array([0.1, -0.2])
-    reading = read_cue(2.0, times, turned, holds_role=False, places=None, arms_moving=False)
+    reading = read_cue(
+        2.0,
+        times,
+        turned,
+        holds_role=False,
+        places=None,
+        offered=HERE + np.array([0.1, -0.2]),
+        arms_moving=False,
+    )
     assert reading.cue is Cue.POINTING
 
 
@@ -647,6 +677,7 @@ def test_only_samples_within_the_window_count() -> None:
         positions[times <= 2.0],
         holds_role=False,
         places=FAR,
+        offered=HERE,
         arms_moving=False,
     )
     assert at_sweep.cue is Cue.POINTING

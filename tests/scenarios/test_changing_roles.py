@@ -5,11 +5,14 @@ own scenarios, where nobody changes role, it rarely switches; the tablet can set
 
 from __future__ import annotations
 
+import ast
 import functools
+import inspect
 from pathlib import Path
 
 import pytest
 
+import cobench.scenarios.role_monitor as monitor_module
 from cobench.planning import Mode
 from cobench.scenarios import ScenarioConfig, run_scenario
 from cobench.scenarios.changing_roles import following
@@ -96,6 +99,15 @@ def test_where_nobody_changes_role_the_inference_rarely_switches(scenario: str) 
     assert len(switched) <= 1, f"{scenario}: switched in episodes {switched}"
 
 
+def test_the_monitor_reads_nothing_of_the_person() -> None:
+    tree = ast.parse(inspect.getsource(monitor_module))
+    imported = {node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    assert not any(name.startswith("cobench.scenarios.people") for name in imported)
+    source = inspect.getsource(monitor_module.RoleMonitor)
+    assert ".human" not in source
+    assert ".person" not in source
+
+
 def test_the_paper_planner_has_no_role_inference_and_refuses_a_mode_from_the_tablet(
     tmp_path: Path,
 ) -> None:
@@ -137,3 +149,14 @@ def test_the_tablet_sets_the_mode_and_pins_it_until_it_hands_it_back(tmp_path: P
         assert episode.robot.planner.mode is Mode.PEER  # type: ignore[attr-defined]
     finally:
         episode.close()
+
+
+def test_a_distributed_run_of_the_roles_policy_is_refused_with_one_line(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from cobench.apps import cli
+
+    assert cli.main(["run", "roles", "--policy", "roles", "--distributed"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("cobench run: a distributed run's robot reads only the bus")
+    assert "Traceback" not in err

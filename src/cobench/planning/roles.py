@@ -10,10 +10,11 @@ instructs gets a student robot, a partner a peer, a student an instructor.
 Every cue period the robot reads one :class:`Cue` from what it perceives (:func:`read_cue`):
 
 - ``WORKING``: the task tree shows the person holding a role they have not finished;
-- ``POINTING``: they hold none and their hand sweeps back and forth over a small span (a
-  gesture: "that one"), or their social force is strong on a step nobody has taken, or on
-  one a student robot took at their pointing (a partner going for a step takes it on the
-  tablet; a student doing a lesson does the one the robot holds);
+- ``POINTING``: they hold none and their hand sweeps back and forth over a small span near
+  where a step works (a gesture: "that one"), or their social force is strong on such a
+  step; the steps that count are those nobody has taken and those a student robot took at
+  their pointing (a partner going for a step takes it on the tablet; a student doing a
+  lesson, pushing to and fro, does the one the robot holds);
 - ``WATCHING``: they hold none, their hand is still and clear of every place a step works,
   and an arm of the robot is moving (they watch it work or demonstrate);
 - ``WAITING``: the same, with the arms still too (nobody does anything: they wait for it);
@@ -106,7 +107,9 @@ class CueParams:
         still_speed: a hand slower than this (m/s, over the window) is still.
         clear: a still hand this far (m) or more from every place a step works is idle,
             nearer it is at work there.
-        point_force: a social force this strong on a step nobody has taken points at it.
+        point_force: a social force this strong on a step that counts points at it.
+        point_near: a sweep whose centre is this close (m) to where such a step works points
+            at it.
     """
 
     window: float = 2.0
@@ -117,6 +120,7 @@ class CueParams:
     still_speed: float = 0.04
     clear: float = 0.12
     point_force: float = 0.3
+    point_near: float = 0.15
 
     def __post_init__(self) -> None:
         for name in (
@@ -127,6 +131,7 @@ class CueParams:
             "still_speed",
             "clear",
             "point_force",
+            "point_near",
         ):
             value = getattr(self, name)
             if not (is_finite_real(value) and value > 0):
@@ -176,6 +181,7 @@ def read_cue(
     holds_role: bool,
     finished_role: bool = False,
     places: ArrayLike | None,
+    offered: ArrayLike | None = None,
     offered_force: float = 0.0,
     arms_moving: bool,
     params: CueParams | None = None,
@@ -183,8 +189,9 @@ def read_cue(
     """The cue at ``t`` from the hand positions the robot received (``times`` (N,), ascending;
     ``positions`` (N, 2) in the table plane; only those within ``params.window`` before
     ``t`` count), whether the person holds a role (and whether they finished one), where the
-    unfinished steps work (``places`` (K, 2), or ``None``), the person's strongest social
-    force on a step nobody has taken (``offered_force``) and whether an arm moves.
+    unfinished steps work (``places`` (K, 2), or ``None``), where the steps a pointing hand
+    may point at work (``offered``, the same way) and the person's strongest social force on
+    them (``offered_force``), and whether an arm moves.
     ``ValueError`` on malformed input."""
     params = CueParams() if params is None else params
     if not is_finite_real(t):
@@ -203,19 +210,17 @@ def read_cue(
         raise ValueError("times must be ascending")
     if not (is_finite_real(offered_force) and 0 <= offered_force <= 1):
         raise ValueError(f"offered_force must be a number in [0, 1], got {offered_force!r}")
-    targets = None
-    if places is not None:
-        targets = np.asarray(places, dtype=np.float64)
-        if targets.ndim != 2 or targets.shape[1] != 2 or not np.all(np.isfinite(targets)):
-            raise ValueError(
-                f"places must be finite (K, 2) table-plane points, got shape {targets.shape}"
-            )
+    targets, free = _points("places", places), _points("offered", offered)
     recent = (stamps >= t - params.window) & (stamps <= t)
     stamps, points = stamps[recent], points[recent]
     reversals, span = _sweep(stamps, points, params)
     speed = _mean_speed(stamps, points)
     clearance = _distance(points, targets)
-    sweeping = reversals >= params.min_reversals and span <= params.max_span
+    sweeping = (
+        reversals >= params.min_reversals
+        and span <= params.max_span
+        and _distance(points.mean(axis=0, keepdims=True), free) <= params.point_near
+    )
     if holds_role:
         cue = Cue.WORKING
     elif sweeping or offered_force >= params.point_force:
@@ -240,6 +245,16 @@ def read_cue(
         float(offered_force),
         arms_moving,
     )
+
+
+def _points(name: str, places: ArrayLike | None) -> FloatArray | None:
+    """``places`` as finite (K, 2) table-plane points (``None`` stays ``None``)."""
+    if places is None:
+        return None
+    points = np.asarray(places, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 2 or not np.all(np.isfinite(points)):
+        raise ValueError(f"{name} must be finite (K, 2) table-plane points, got {points.shape}")
+    return points
 
 
 def _distance(points: FloatArray, places: FloatArray | None) -> float:

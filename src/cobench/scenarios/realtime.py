@@ -90,6 +90,7 @@ from cobench.scenarios.config import (
 from cobench.scenarios.episode import Episode
 from cobench.scenarios.intent import IntentInput
 from cobench.scenarios.robot import ROBOT, TASK
+from cobench.scenarios.tablet_mode import TabletMode
 from cobench.scene import layout
 
 __all__ = [
@@ -129,6 +130,8 @@ class RealTimeOptions:
         speed: simulated seconds per wall second.
         max_time: simulated seconds the episode may last.
         kinect: publish the virtual Kinect's cloud.
+        policy: the robot's policy (``social``, the paper's planner, by default; ``roles``:
+            its mode follows the person, and the tablet may set it).
     """
 
     mode: str = "peer"
@@ -138,8 +141,15 @@ class RealTimeOptions:
     speed: float = 1.0
     max_time: float = 600.0
     kinect: bool = True
+    policy: str = Policy.SOCIAL.value
 
     def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "policy", Policy(self.policy).value)
+        except ValueError:
+            raise ValueError(
+                f"policy must be one of {[p.value for p in Policy]}, got {self.policy!r}"
+            ) from None
         try:
             mode = Mode(self.mode)
         except ValueError:
@@ -155,6 +165,7 @@ class RealTimeOptions:
                 f"for --mode {mode.value} use {MODE_SCENARIOS[mode]}"
             )
         object.__setattr__(self, "scenario", scenario)
+        ScenarioConfig(scenario, policy=Policy(self.policy))  # a policy the mode has
         if self.human not in ("scripted", "remote"):
             raise ValueError(f"human must be 'scripted' or 'remote', got {self.human!r}")
         if not (isinstance(self.speed, int | float) and 0 < self.speed <= 20):
@@ -201,7 +212,10 @@ class RealTimeEpisode:
         """Called with the episode's result once it has ended (not if it never started)."""
         assert options.scenario is not None
         config = ScenarioConfig(
-            options.scenario, seed=options.seed, policy=Policy.SOCIAL, max_time=options.max_time
+            options.scenario,
+            seed=options.seed,
+            policy=Policy(options.policy),
+            max_time=options.max_time,
         )
         self.recorder: McapRecorder | None = None
         if record is not None:  # before the episode, so the manager's first state is kept
@@ -226,6 +240,8 @@ class RealTimeEpisode:
         robot's own input under the intent policy, else a monitor); ``None``: no belief is
         published."""
         self._published: IntentBelief | None = None
+        self.tablet_mode = TabletMode(self.episode, bus)
+        """The tablet's requests for the robot's mode, and the mode on ``/robot/mode``."""
         self.estop_node = EmergencyStopNode(bus, self.estop, owner="demo", watch_heartbeat=False)
         self.heartbeat = HeartbeatPublisher(bus)
         self._stop = threading.Event()
@@ -259,6 +275,7 @@ class RealTimeEpisode:
     def start(self) -> RealTimeEpisode:
         """Start stepping (in a thread) and listening for hand commands and the stop."""
         self.estop_node.start()
+        self.tablet_mode.start()
         if self.options.human == "remote":
             self._subscriptions.append(self.bus.subscribe(HAND_COMMAND_TOPIC, self._on_hand))
         self._thread = threading.Thread(target=self._loop, name="cobench-realtime", daemon=True)
@@ -272,6 +289,7 @@ class RealTimeEpisode:
             self._thread.join(timeout=10)
             self._thread = None
         self.estop_node.close()
+        self.tablet_mode.close()
         for subscription in self._subscriptions:
             subscription.close()
         self._subscriptions = []
@@ -329,6 +347,7 @@ class RealTimeEpisode:
             while not self._stop.is_set():
                 self.publisher.publish(force=True)
                 self._publish_belief(again=True)
+                self.tablet_mode.publish(again=True)
                 self._stop.wait(0.2)
         except BaseException as error:  # report it; the web page shows the last state
             log.exception("the real-time episode stopped")
@@ -341,6 +360,7 @@ class RealTimeEpisode:
             self.heartbeat.beat()  # after the robot's ticks: its first, slow one, is behind
         self._update_belief()
         self._publish_belief()
+        self.tablet_mode.apply()
 
     # -- the intent belief ----------------------------------------------------------------
 

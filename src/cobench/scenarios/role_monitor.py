@@ -26,7 +26,6 @@ from cobench.planning.roles import (
     read_cue,
 )
 from cobench.runtime.executive import CooperativeExecutive
-from cobench.scenarios.people import HUMAN
 from cobench.scenarios.robot import CUE_PERIOD, ROBOT, places_of
 from cobench.tasks import Status, snapshot_node
 
@@ -95,6 +94,7 @@ class RoleMonitor:
             holds_role=_person_has_role(snapshot, finished=False),
             finished_role=_person_has_role(snapshot, finished=True),
             places=places_of(episode.regions, undone),
+            offered=places_of(episode.regions, free),
             offered_force=self._force_on(free, t),
             arms_moving=bool(self._robot.busy_arms),
             params=self.cue_params,
@@ -159,10 +159,11 @@ def _done(snapshot: Mapping[str, Any], node: str) -> bool:
 
 
 def _person_has_role(snapshot: Mapping[str, Any], *, finished: bool) -> bool:
-    """Whether the tablet shows the person owning a role they have finished (``finished``)
-    or one they have not."""
+    """Whether the tablet shows another agent than the robot (the person) owning a role they
+    have finished (``finished``) or one they have not."""
     return any(
-        role.get("owner") == HUMAN and (role.get("status") == Status.DONE.value) is finished
+        role.get("owner") not in (None, ROBOT)
+        and (role.get("status") == Status.DONE.value) is finished
         for role in snapshot["root"].get("children") or []
     )
 

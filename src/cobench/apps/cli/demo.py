@@ -9,6 +9,8 @@ from pathlib import Path
 
 from cobench.apps.cli import options
 from cobench.runtime.signals import stop_on_signals
+from cobench.scenarios.config import Policy
+from cobench.scenarios.registry import SCENARIOS
 
 
 def add_arguments(demo: argparse.ArgumentParser) -> None:
@@ -21,8 +23,16 @@ def add_arguments(demo: argparse.ArgumentParser) -> None:
     )
     demo.add_argument(
         "--scenario",
-        choices=["fig4", "fig5", "fig6"],
-        help="the scenario played (default: the mode's: fig4, fig5, fig6)",
+        choices=list(SCENARIOS),
+        help="the scenario played (default: the mode's: fig4, fig5, fig6; roles is a student "
+        "mode's)",
+    )
+    demo.add_argument(
+        "--policy",
+        choices=[policy.value for policy in Policy],
+        default=Policy.SOCIAL.value,
+        help="the robot's policy (default social, the paper's planner); roles: its mode "
+        "follows the person, and the workbench page may set it (docs/roles.md)",
     )
     demo.add_argument(
         "--human",
@@ -90,6 +100,7 @@ def run_demo(args: argparse.Namespace) -> int:
             study=args.study,
             max_time=args.max_time,
             foxglove_port=args.foxglove,
+            policy=args.policy,
         )
     except ValueError as error:
         print(f"cobench demo: {error}", file=sys.stderr)

@@ -312,7 +312,7 @@ def add_scenario_kinds(kinds: argparse._SubParsersAction[argparse.ArgumentParser
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
     """The episode's arguments, shared by the ``sim`` and ``executive`` kinds (read back by
     :func:`episode_options`)."""
-    parser.add_argument("scenario", choices=tuple(SCENARIOS), help="which figure")
+    parser.add_argument("scenario", choices=tuple(SCENARIOS), help="which scenario")
     parser.add_argument("--seed", type=int, default=0, help="seed of the episode (default 0)")
     parser.add_argument(
         "--policy", choices=[p.value for p in Policy], default="social", help="who decides"

@@ -36,21 +36,25 @@ def add_parser(commands: Any) -> None:
     """Add ``run`` to the ``cobench`` subcommands."""
     run = commands.add_parser(
         "run",
-        help="play a figure of the paper (fig4 student, fig5 peer, fig6 instructor)",
+        help="play a scenario: a figure of the paper (fig4 student, fig5 peer, fig6 "
+        "instructor) or roles (a person who changes role)",
         description="Plays one scenario on the simulated workbench with a simulated person "
         "(who sees only what a person at the table sees) and prints what happened: fig4, the "
         "robot as a student led by gestures; fig5, the robot and the human as peers; fig6, "
-        "the robot teaching in staged demonstrations. Exit 0 when the scenario completed, 1 "
-        "when it did not.",
+        "the robot teaching in staged demonstrations; roles, one person who learns a step, "
+        "teaches one, then works alongside (the robot starts a student; --policy roles lets "
+        "it follow). Exit 0 when the scenario completed, 1 when it did not.",
     )
-    run.add_argument("scenario", choices=list(SCENARIOS), help="which figure")
+    run.add_argument("scenario", choices=list(SCENARIOS), help="which scenario")
     options.add_seed(run, "seed of the episode (default 0)")
     run.add_argument(
         "--policy",
         choices=[p.value for p in Policy],
         default=Policy.SOCIAL.value,
         help="the paper's planner (social, default) or a baseline (proximity, fixed-order, "
-        "oracle, random; instructor: full-demo, no-demo; docs/evaluation.md)",
+        "oracle, random; instructor: full-demo, no-demo; docs/evaluation.md); beyond the "
+        "paper: intent (student, peer; docs/intent.md), roles (every mode: the mode follows "
+        "the person's role; docs/roles.md)",
     )
     options.add_json(run)
     options.add_hand(run)
@@ -182,7 +186,7 @@ def main(args: argparse.Namespace) -> int:
 
         try:
             out = run_distributed(config, record=args.record)
-        except RecordingError as error:
+        except (RecordingError, ValueError) as error:  # refused before any process starts
             print(f"cobench run: {error}", file=sys.stderr)
             return 2
         except RuntimeError as error:

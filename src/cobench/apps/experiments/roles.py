@@ -39,11 +39,9 @@ POLICIES = {FIXED: Policy.SOCIAL, INFERRED: Policy.ROLES}
 SCENARIOS = ("roles", "fig4", "fig5", "fig6")
 """The role-changing scenario first, then the paper's, where nobody changes role."""
 
-FOLLOWING: tuple[Measure, ...] = (
-    Measure("phases_followed", "phases followed", "", "higher"),
-    Measure("mean_switch_latency", "switch latency", "s", "lower"),
-)
-"""What the roles scenario measures beyond the team's measures."""
+FOLLOWING: tuple[Measure, ...] = (Measure("phases_followed", "phases followed", "", "higher"),)
+"""What the roles scenario compares beyond the team's measures (the switch latency is a
+mean over the phases followed, not paired: it is in the phase table)."""
 
 
 def role_episode(scenario: str, episode: int, seed: int, policy: Policy) -> ScenarioConfig:

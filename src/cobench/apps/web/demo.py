@@ -54,7 +54,8 @@ class DemoOptions:
     """What ``cobench demo`` runs.
 
     Attributes:
-        mode, scenario, human, seed, speed: the real-time episode (see :class:`RealTimeOptions`).
+        mode, scenario, human, seed, speed, policy: the real-time episode (see
+            :class:`RealTimeOptions`).
         port: the UI's port (0: any free one).
         rosbridge_port: the rosbridge WebSocket's port (0: any free one).
         database: the task tree manager's SQLite file (default: the per-user data
@@ -91,6 +92,7 @@ class DemoOptions:
     study: str | None = None
     max_time: float = 600.0
     foxglove_port: int | None = None
+    policy: str = "social"
     realtime: RealTimeOptions = field(init=False)
 
     def __post_init__(self) -> None:
@@ -108,6 +110,7 @@ class DemoOptions:
             speed=self.speed,
             kinect=self.kinect,
             max_time=self.max_time,
+            policy=self.policy,
         )
         object.__setattr__(self, "realtime", options)
         if (self.participant is None) != (self.study is None):

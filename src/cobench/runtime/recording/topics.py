@@ -54,6 +54,15 @@ the instructor points at (student mode): the JSON of
 "most_likely"}``), published by the demo (both modes) and by the planner node (peer mode)
 with each new belief."""
 
+ROBOT_MODE_TOPIC = "/robot/mode"
+"""The robot's mode in the demo: ``{"t", "mode", "source", "pinned", "adjustable",
+"refused"}`` (``adjustable``: whether the tablet may set it, under the roles policy;
+``refused``: why the last request was refused, or null), published at each change."""
+
+MODE_REQUEST_TOPIC = "/robot/mode/request"
+"""The tablet's choice of the robot's mode: ``{"mode": "student"|"peer"|"instructor"}``, or
+``{"mode": "auto"}`` to hand it back to inference (the roles policy only)."""
+
 TYPED_TOPICS: tuple[str, ...] = (
     JOINT_STATES_TOPIC,
     TF_TOPIC,

@@ -37,6 +37,8 @@ from cobench.runtime.recording.topics import (
     FORCE_MARKER_TOPIC,
     INTENT_TOPIC,
     JOINT_STATES_TOPIC,
+    MODE_REQUEST_TOPIC,
+    ROBOT_MODE_TOPIC,
     TASK_TREE_MSG_TOPIC,
     TF_TOPIC,
 )
@@ -324,6 +326,7 @@ DEFAULT_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/workbench/state", STRING),
     TopicSpec("/scenario/events", STRING, reliable=True),
     TopicSpec("/emergency_stop/state", STRING, reliable=True, latched=True),
+    TopicSpec(ROBOT_MODE_TOPIC, STRING, reliable=True, latched=True),
     TopicSpec("/kinect/points", STRING, also=(POINT_CLOUD2,)),
 )
 """The topics bridged from the bus to clients (docs/web.md)."""
@@ -333,6 +336,8 @@ CLIENT_TOPICS: tuple[TopicSpec, ...] = (
     # reliable: put on the bus without ever being dropped (a stop is never lossy)
     TopicSpec("/emergency_stop", BOOL, reliable=True),
     TopicSpec("/emergency_stop/release", STRING, reliable=True),
+    TopicSpec(MODE_REQUEST_TOPIC, STRING, reliable=True),
 )
-"""The topics clients may publish to: the virtual hand, dragged in the browser, and the
-emergency stop, engaged and released (by a person's name) from the pages."""
+"""The topics clients may publish to: the virtual hand, dragged in the browser, the
+emergency stop, engaged and released (by a person's name) from the pages, and the tablet's
+choice of the robot's mode."""

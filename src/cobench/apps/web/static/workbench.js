@@ -42,6 +42,9 @@ const stats = {
   robotForceMessages: 0, // /social_force/robot messages drawn
   robotForceIgnored: 0, // and ignored as malformed
   robotEllipses: 0, // arms' ellipses in the last drawn frame
+  modeMessages: 0, // /robot/mode messages shown
+  modeIgnored: 0, // and ignored as malformed
+  modeRequests: 0, // mode requests the buttons published
   intentMessages: 0, // /intent/human messages drawn
   intentIgnored: 0, // and ignored as malformed
   handCommands: 0,
@@ -477,6 +480,46 @@ function showBelief(belief) {
   document.getElementById("intent-t").textContent = `at ${fmt(belief.t, 2)} s`;
 }
 
+// -- the robot's mode ------------------------------------------------------------------------
+
+const MODE_REQUEST = "/robot/mode/request";
+const MODES = ["student", "peer", "instructor"];
+const MODE_SOURCES = {
+  start: "as started",
+  inferred: "inferred from the person",
+  tablet: "set on the tablet",
+};
+
+/**
+ * The state a /robot/mode message carries ({mode, source, pinned, adjustable, refused}), or
+ * null when it is not one.
+ */
+function readMode(data) {
+  if (!isObject(data) || !MODES.includes(data.mode)) return null;
+  if (typeof data.source !== "string" || typeof data.pinned !== "boolean") return null;
+  if (typeof data.adjustable !== "boolean") return null;
+  if (data.refused !== null && typeof data.refused !== "string") return null;
+  return data;
+}
+
+/** The mode, where it came from, and buttons that only a robot of the roles policy takes. */
+function showMode(mode) {
+  document.getElementById("mode-now").textContent = mode.mode;
+  const from = mode.pinned ? MODE_SOURCES.tablet : MODE_SOURCES[mode.source] || mode.source;
+  document.getElementById("mode-source").textContent = `(${from})`;
+  for (const button of document.querySelectorAll("#mode-buttons button")) {
+    button.disabled = !mode.adjustable;
+    const chosen = mode.pinned ? mode.mode : "auto";
+    button.classList.toggle("chosen", button.dataset.mode === chosen);
+  }
+  const note = mode.refused
+    ? `Refused: ${mode.refused}`
+    : mode.adjustable
+      ? "The robot infers the person's role; a button holds a mode until Auto."
+      : "The mode is fixed unless the demo runs with --policy roles.";
+  document.getElementById("mode-note").textContent = note;
+}
+
 // -- the robot's own social force ---------------------------------------------------------
 
 function isFiniteNumber(value) {
@@ -647,6 +690,24 @@ ros.subscribe("/intent/human", "std_msgs/String", (msg) => {
   stats.intentMessages++;
   showBelief(belief);
 });
+
+ros.subscribe("/robot/mode", "std_msgs/String", (msg) => {
+  const mode = readMode(parseData(msg));
+  if (!mode) {
+    stats.modeIgnored++;
+    return;
+  }
+  window.cobench.mode = mode;
+  stats.modeMessages++;
+  showMode(mode);
+});
+
+for (const button of document.querySelectorAll("#mode-buttons button")) {
+  button.addEventListener("click", () => {
+    const request = { data: JSON.stringify({ mode: button.dataset.mode }) };
+    if (ros.publish(MODE_REQUEST, request)) stats.modeRequests++;
+  });
+}
 
 ros.subscribe("/scenario/events", "std_msgs/String", (msg) => {
   const data = parseData(msg);
