@@ -1,7 +1,8 @@
 """The planner node's intent belief on an in-process bus: in peer mode, hand samples heading
 for one role's keyframes make that role the most likely on ``/intent/human``, a still hand far
-from every role keeps ``none`` likely, a role the person holds is no hypothesis, and the other
-modes publish nothing.
+from every role keeps ``none`` likely, a role the person holds is no hypothesis; in student
+mode the hypotheses are the steps that could start now and the one pointed at becomes the
+most likely; the instructor publishes nothing.
 
 Samples are sent 50 ms of sample time apart (the belief's period), each once the node has
 answered the one before, so every sample gets its belief and the test keeps pace with the node
@@ -167,11 +168,30 @@ def test_a_still_hand_far_from_every_role_keeps_none_likely_and_a_held_role_is_n
     assert beliefs[-1]["probabilities"][NO_GOAL] > 0.8
 
 
-@pytest.mark.parametrize("mode", ["student", "instructor"])
-def test_the_other_modes_publish_no_belief(tree: tuple[Bus, TaskTreeClient], mode: str) -> None:
+def test_a_student_believes_in_the_ready_step_the_hand_points_at(
+    tree: tuple[Bus, TaskTreeClient],
+) -> None:
+    bus, client = tree
+    goal = keyframes()["locate_blue"][0]  # join_bases' first step: at the blue block
+    path = towards((float(goal[0]), -0.5), goal, 0.3, 30)
+    with PlannerNode(bus, "student", stale_after=5.0) as node:
+        beliefs = play(bus, node, path)
+    assert len(beliefs) == len(path)
+    # the next step of each role (place_red waits for push_blue: it is no hypothesis yet)
+    assert list(beliefs[0]["probabilities"]) == ["locate_blue", "pickup_red", NO_GOAL]
+    assert beliefs[-1]["most_likely"] == "locate_blue"
+    assert beliefs[-1]["probabilities"]["locate_blue"] > 0.6
+    client.claim("join_bases", "human")  # the person takes a role: its steps are not meant
+    with PlannerNode(bus, "student", stale_after=5.0) as node:
+        wait_for(lambda: owners(node).get("join_bases") == "human", WAIT, "the claim")
+        later = play(bus, node, path[:5], start=5.0)
+    assert all(list(b["probabilities"]) == ["pickup_red", NO_GOAL] for b in later)
+
+
+def test_the_instructor_publishes_no_belief(tree: tuple[Bus, TaskTreeClient]) -> None:
     bus, _ = tree
     goal = keyframes()["pickup_red"][0]
-    with PlannerNode(bus, mode, stale_after=5.0) as node:
+    with PlannerNode(bus, "instructor", stale_after=5.0) as node:
         assert node.intent is None
         beliefs = play(bus, node, towards((float(goal[0]), -0.5), goal, 0.3, 10))
     assert beliefs == []  # every sample was decided on, and none made a belief

@@ -113,7 +113,7 @@ def test_the_intent_input_reads_nothing_of_the_person() -> None:
 def test_the_intent_policy_is_beyond_the_baselines_in_peer_and_student_mode() -> None:
     for mode in (Mode.PEER, Mode.STUDENT):
         assert Policy.INTENT not in policies_of(mode)
-        assert extensions_of(mode) == (Policy.INTENT,)
+        assert extensions_of(mode) == (Policy.INTENT, Policy.ROLES)
     cells = {(cell.mode, cell.policy) for cell in STUDIES["intent"].cells}
     assert {(Mode.PEER, Policy.INTENT), (Mode.STUDENT, Policy.INTENT)} <= cells
     assert {(Mode.PEER, Policy.SOCIAL), (Mode.STUDENT, Policy.SOCIAL)} <= cells

@@ -28,6 +28,7 @@ from types import MappingProxyType
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from cobench.planning.taskview import TaskView
 from cobench.validation import is_finite_real
 
 FloatArray = NDArray[np.float64]
@@ -279,6 +280,20 @@ def _checked_sample(sample: tuple[float, ArrayLike]) -> tuple[float, FloatArray]
     if not np.all(np.isfinite(position)):
         raise ValueError(f"a hand sample's position must be finite, got {position.tolist()}")
     return float(stamp), position
+
+
+def ready_next_steps(view: TaskView, agent: str) -> tuple[str, ...]:
+    """The steps an instructor could mean now, for a student ``agent``: the next unfinished
+    step of each role nobody but the agent holds, when its preconditions are done (each its
+    own hypothesis, so a role's finished step passes nothing on to the next)."""
+    steps: list[str] = []
+    for role in view.roles:
+        if role.done or not role.owners <= {agent}:
+            continue
+        following = role.next_skills(1)
+        if following and view.ready(following[0]):
+            steps.append(following[0].id)
+    return tuple(steps)
 
 
 def belief_message(t: float, agent: str, belief: IntentBelief) -> dict[str, object]:

@@ -16,7 +16,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from cobench.planning import ForceFn, Mode, other_agents_force, read_task_view
-from cobench.planning.intent import IntentBelief, IntentParams, IntentTracker, brier_score
+from cobench.planning.intent import (
+    IntentBelief,
+    IntentParams,
+    IntentTracker,
+    brier_score,
+    ready_next_steps,
+)
 from cobench.runtime.executive import zero_force
 from cobench.scenarios.robot import CUE_PERIOD, ROBOT, places_of
 from cobench.tasks import Status, snapshot_node
@@ -111,17 +117,8 @@ def _acting(p: float) -> float:
 
 
 def _ready_next_steps(snapshot: Mapping[str, Any]) -> dict[str, list[str]]:
-    """Each step an instructor could mean now (the next unfinished step of a role nobody but
-    the robot holds, its preconditions done) -> [that step]."""
-    view = read_task_view(snapshot)
-    steps: dict[str, list[str]] = {}
-    for role in view.roles:
-        if role.done or not role.owners <= {ROBOT}:
-            continue
-        following = role.next_skills(1)
-        if following and view.ready(following[0]):
-            steps[following[0].id] = [following[0].id]
-    return steps
+    """Each step an instructor could mean now (``ready_next_steps``) -> [that step]."""
+    return {step: [step] for step in ready_next_steps(read_task_view(snapshot), ROBOT)}
 
 
 def score_beliefs(beliefs: Sequence[tuple[IntentBelief, str]]) -> dict[str, Any]:

@@ -9,11 +9,13 @@ the stamp of the hand sample that caused it), and with everything it was made fr
 samples of the force window included) on ``/planner/observation``, so ``cobench replay`` makes
 a recorded live system's decisions again, as a simulated one's.
 
-In peer mode it also infers which role the person is heading for (an
+In peer and student mode it also infers what the person means (an
 :class:`~cobench.planning.intent.IntentTracker`, updated at most every 50 ms of sample time,
-after a fresh sample): the goals are the roles the agent could still take (not done, no step of
-them held by another agent), each with the keyframe points of its unfinished skill nodes, and
-the evidence is the hand's motion and the person's social force on them. Each belief goes out
+after a fresh sample). In peer mode the goals are the roles the agent could still take (not
+done, no step of them held by another agent), each with the keyframe points of its unfinished
+skill nodes; in student mode they are the steps an instructor could mean now
+(:func:`~cobench.planning.intent.ready_next_steps`), each with its own keyframe points. The
+evidence is the hand's motion and the person's social force on them. Each belief goes out
 on ``/intent/human`` (``belief_message``, its ``agent`` the deciding agent). It is published
 only, never fed to the decisions.
 
@@ -58,7 +60,7 @@ from cobench.planning import (
     other_agents_force,
     read_task_view,
 )
-from cobench.planning.intent import IntentTracker
+from cobench.planning.intent import IntentTracker, ready_next_steps
 from cobench.runtime.bus import (
     Bus,
     BusClosedError,
@@ -266,10 +268,13 @@ class PlannerNode:
         self.last: Decision | None = None
         """The last decision published."""
         self.intent: IntentTracker | None = (
-            IntentTracker(period=INTENT_PERIOD) if self.planner.mode is Mode.PEER else None
+            IntentTracker(period=INTENT_PERIOD)
+            if self.planner.mode in (Mode.PEER, Mode.STUDENT)
+            else None
         )
-        """Peer mode: the belief about which role the person heads for (``intent.belief``);
-        ``None`` in the other modes, which publish none."""
+        """Peer mode: the belief about which role the person heads for; student mode: which
+        ready step the instructor means (``intent.belief``); ``None`` in instructor mode,
+        which publishes none."""
         self.beliefs = 0
         """Beliefs published on ``/intent/human`` so far."""
 
@@ -584,8 +589,8 @@ class PlannerNode:
         self.last = decision
 
     def _infer(self, sample: HandPosition) -> None:
-        """Peer mode: update the intent belief with a fresh ``sample`` when an update is due
-        (at most every :data:`INTENT_PERIOD` s of sample time) and publish it."""
+        """Peer and student mode: update the intent belief with a fresh ``sample`` when an
+        update is due (at most every :data:`INTENT_PERIOD` s of sample time) and publish it."""
         tracker = self.intent
         if tracker is None or sample.stale or sample.confidence <= 0 or not tracker.due(sample.t):
             return
@@ -607,9 +612,13 @@ class PlannerNode:
     def _goals(
         self, snapshot: Mapping[str, Any], keyframes: Mapping[str, FloatArray]
     ) -> dict[str, FloatArray]:
-        """The roles this agent could still take (not done, no step of them held by another
-        agent) -> the keyframe points (K, 2) of their unfinished skill nodes; a role with no
-        such point is no goal."""
+        """Peer: the roles this agent could still take (not done, no step of them held by
+        another agent) -> the keyframe points (K, 2) of their unfinished skill nodes; student:
+        the steps an instructor could mean now -> their keyframe points. A goal with no point
+        is none."""
+        if self.planner.mode is Mode.STUDENT:
+            steps = ready_next_steps(read_task_view(snapshot), self.agent)
+            return {s: keyframes[s] for s in steps if s in keyframes and len(keyframes[s])}
         goals: dict[str, FloatArray] = {}
         for entry in snapshot["root"]["children"]:
             if entry.get("status") == "done" or _owners(entry) - {self.agent}:
