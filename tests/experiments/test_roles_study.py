@@ -23,8 +23,10 @@ def test_a_small_study_writes_its_files_and_pairs_the_conditions(tmp_path: Path)
     assert [entry["scenario"] for entry in analysis["scenarios"]] == list(SCENARIOS)
     roles = analysis["scenarios"][0]
     assert list(roles["summary"]) == [FIXED, INFERRED]
-    assert "phases_followed" in roles["summary"][INFERRED]
+    assert "followed_share" in roles["summary"][INFERRED]
     assert [row["phase"] for row in roles["phases"]] == ["learn", "teach", "work"]
+    for row in roles["phases"]:
+        assert row["already"] + row["switched"] + row["not_followed"] == row["reached"]
     inferred = next(p for p in played if p["scenario"] == "roles" and p["condition"] == INFERRED)
     assert roles["switches"] == inferred["row"]["switches"] == len(inferred["switches"])
     assert analysis["command"] == "cobench study roles --episodes 1 --seed 2"

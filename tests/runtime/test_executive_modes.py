@@ -5,8 +5,11 @@ role; an unknown mode changes nothing."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
+import numpy as np
 import pytest
-from test_executive import Rig, kinds, started_on
+from test_executive import Rig, kinds, near, started_on
 
 from cobench.planning import Mode
 
@@ -81,3 +84,49 @@ def test_later_ticks_may_not_go_back_before_a_switch() -> None:
     rig.executive.set_mode(Mode.PEER, rig.t + 1.0)
     with pytest.raises(ValueError, match="go backwards"):
         rig.step()
+
+
+def both(rig: Rig) -> Callable[[np.ndarray], np.ndarray]:
+    """A force of 0.9 on every keyframe of both roles: every role crowded."""
+    points = np.concatenate([rig.keyframes(node) for node in rig.plans])
+    return near(points)
+
+
+def test_leaving_peer_mode_lets_go_of_a_stale_hand_stream() -> None:
+    rig = Rig("peer")
+    rig.run(0.5)
+    rig.run(0.5, hand_age=5.0)  # the glove out of view: a peer pauses, deciding nothing
+    assert rig.executive._guards.stale
+    events = rig.executive.set_mode(Mode.INSTRUCTOR, rig.t)
+    assert events[0]["type"] == "fresh"
+    later = rig.run(3.0, hand_age=5.0)  # still no hand: an instructor does not pause on it
+    assert ("lesson", "locate_blue") in kinds(later)
+    assert not any(rig.executive._guards.holding(arm) for arm in ("left_arm", "right_arm"))
+
+
+def test_a_halt_ends_when_the_peer_becomes_a_student() -> None:
+    rig = Rig("peer")
+    started_on(rig, "locate_blue", rig.force_on("pickup_red"))
+    rig.run_until("halt", force=both(rig), limit=30.0)  # its role done, the next crowded
+    held = rig.executive.decision
+    assert held is not None
+    assert held.action.value == "halt"
+    events = rig.executive.set_mode(Mode.STUDENT, rig.t)
+    assert [e["type"] for e in events] == ["resume", "mode"]
+    assert events[0]["reason"] == "now student mode"
+    # a student does not halt: pointed at its held role's next step, it starts it
+    role = rig.executive._held_role()
+    assert role is not None
+    step = next(n for n, plan in rig.plans.items() if plan.role == role)
+    rig.run_until("skill_start", step, rig.force_on(step))
+
+
+def test_lessons_start_again_from_their_first_round_after_a_switch_away() -> None:
+    rig = Rig("instructor", order=["locate_blue", "push_blue"])
+    rig.run_until("stage", "locate_blue")
+    rig.run_until("stage", "locate_blue", limit=15.0)  # a second round
+    rig.executive.set_mode(Mode.STUDENT, rig.t)
+    rig.run(3.0)
+    rig.executive.set_mode(Mode.INSTRUCTOR, rig.t)
+    again = rig.run_until("stage", "locate_blue", limit=15.0)
+    assert again["round"] == 1

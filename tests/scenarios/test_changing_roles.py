@@ -18,6 +18,7 @@ from cobench.scenarios import ScenarioConfig, run_scenario
 from cobench.scenarios.changing_roles import following
 from cobench.scenarios.config import Policy, ScenarioResult
 from cobench.scenarios.episode import Episode
+from cobench.scenarios.role_monitor import pointable_steps
 
 SEEDS = range(6)
 
@@ -56,6 +57,14 @@ def test_following_measures_each_phase_from_its_start() -> None:
     assert found["mean_switch_latency"] == pytest.approx(3.75)
     already = following([_phase(0.0, "teach")], Mode.STUDENT, end=5.0)
     assert already["phases"][0]["latency"] == 0.0, "in the answering mode from the start"
+    assert already["mean_switch_latency"] is None, "no switch was made"
+    resumed = {**_phase(25.0, "work"), "resumed": True}
+    events = [_phase(0.0, "learn"), _phase(10.0, "work"), _phase(20.0, "prompt"), resumed]
+    events.insert(2, _mode(12.0, "peer"))
+    found = following(events, Mode.INSTRUCTOR, end=30.0)
+    assert [p["phase"] for p in found["phases"]] == ["learn", "work", "prompt", "work"]
+    assert found["phases"][-1]["resumed"] is True
+    assert (found["phases_counted"], found["phases_followed"]) == (2, 2)
 
 
 @pytest.mark.slow
@@ -99,13 +108,40 @@ def test_where_nobody_changes_role_the_inference_rarely_switches(scenario: str) 
     assert len(switched) <= 1, f"{scenario}: switched in episodes {switched}"
 
 
+PERCEIVED = {"snapshot", "plans", "regions", "field", "robot", "spec", "events"}
+"""What of an episode the robot perceives or owns: the task tree, its own plans and where
+they work, the hand samples' social force, its own executive, the scenario's start, and the
+log it writes its switches to."""
+
+
 def test_the_monitor_reads_nothing_of_the_person() -> None:
     tree = ast.parse(inspect.getsource(monitor_module))
     imported = {node.module or "" for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
     assert not any(name.startswith("cobench.scenarios.people") for name in imported)
-    source = inspect.getsource(monitor_module.RoleMonitor)
-    assert ".human" not in source
-    assert ".person" not in source
+    read = {
+        node.attr
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Attribute)
+        and (
+            (isinstance(node.value, ast.Name) and node.value.id == "episode")
+            or (isinstance(node.value, ast.Attribute) and node.value.attr == "_episode")
+        )
+    }
+    assert read, "the check must see the monitor's reads"
+    assert read <= PERCEIVED, f"the monitor reads {sorted(read - PERCEIVED)} of the episode"
+
+
+def test_only_steps_that_could_start_now_are_pointed_at() -> None:
+    from cobench.tasks import load_task
+
+    tree = load_task("construction")
+    assert pointable_steps(tree.snapshot(), Mode.PEER) == ["locate_blue", "pickup_red"]
+    tree.claim("join_bases", "robot")
+    # place_red waits for push_blue: a hand sweeping over the bases points at nothing yet
+    assert pointable_steps(tree.snapshot(), Mode.PEER) == ["pickup_red"]
+    assert pointable_steps(tree.snapshot(), Mode.STUDENT) == ["locate_blue", "pickup_red"]
+    tree.claim("place_top", "human")
+    assert pointable_steps(tree.snapshot(), Mode.PEER) == []
 
 
 def test_the_paper_planner_has_no_role_inference_and_refuses_a_mode_from_the_tablet(
@@ -160,3 +196,12 @@ def test_a_distributed_run_of_the_roles_policy_is_refused_with_one_line(
     err = capsys.readouterr().err
     assert err.startswith("cobench run: a distributed run's robot reads only the bus")
     assert "Traceback" not in err
+
+
+def test_a_node_of_its_own_refuses_the_roles_policy() -> None:
+    from cobench.scenarios.distributed.arguments import config_of
+    from cobench.scenarios.node_kinds import EpisodeOptions
+
+    with pytest.raises(ValueError, match="roles policy switches the executive's mode"):
+        config_of(EpisodeOptions("roles", 0, "roles", 60.0, None))
+    assert config_of(EpisodeOptions("roles", 0, "social", 60.0, None)).scenario == "roles"

@@ -12,9 +12,10 @@ Every cue period the robot reads one :class:`Cue` from what it perceives (:func:
 - ``WORKING``: the task tree shows the person holding a role they have not finished;
 - ``POINTING``: they hold none and their hand sweeps back and forth over a small span near
   where a step works (a gesture: "that one"), or their social force is strong on such a
-  step; the steps that count are those nobody has taken and those a student robot took at
-  their pointing (a partner going for a step takes it on the tablet; a student doing a
-  lesson, pushing to and fro, does the one the robot holds);
+  step; the steps that count are those that could start now (their preconditions done)
+  that nobody has taken, and those a student robot took at their pointing (a partner going
+  for a step takes it on the tablet; a student doing a lesson, pushing to and fro, does the
+  one the robot holds);
 - ``WATCHING``: they hold none, their hand is still and clear of every place a step works,
   and an arm of the robot is moving (they watch it work or demonstrate);
 - ``WAITING``: the same, with the arms still too (nobody does anything: they wait for it);

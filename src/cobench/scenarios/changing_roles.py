@@ -50,15 +50,18 @@ class RolesScenario(ScenarioHooks):
 
 
 def following(events: Sequence[Mapping[str, Any]], start: Mode, end: float) -> dict[str, Any]:
-    """Per phase of the person (their ``phase`` reports), the mode it wanted, whether the
-    robot was in it at some moment of the phase and after how many seconds (0: already); the
-    robot's mode starts as ``start`` and changes with its ``mode`` events. The fallback
-    ``prompt`` and ``finish`` phases are listed but not counted."""
+    """Per phase of the person (their ``phase`` reports, each lasting to the next), the mode
+    it wanted, whether the robot was in it at some moment of the phase, and after how many
+    seconds (0: it already was; the robot's mode starts as ``start`` and changes with its
+    ``mode`` events). ``phases_followed`` counts the phases learn, teach and work that the
+    robot followed in any of their stretches (a phase resumed after a prompt is the same
+    phase); the fallbacks ``prompt`` and ``finish`` are listed but not counted."""
     changes = [(float(e["t"]), Mode(e["mode"])) for e in events if _is(e, ROBOT, "mode")]
-    starts = [(float(e["t"]), str(e["phase"])) for e in events if _is(e, HUMAN, "phase")]
+    starts = [(float(e["t"]), e) for e in events if _is(e, HUMAN, "phase")]
     phases: list[dict[str, Any]] = []
-    for k, (t0, phase) in enumerate(starts):
+    for k, (t0, report) in enumerate(starts):
         t1 = starts[k + 1][0] if k + 1 < len(starts) else end
+        phase = str(report["phase"])
         wanted = ANSWERS[phase]
         mode = start
         for t, changed in changes:
@@ -70,6 +73,7 @@ def following(events: Sequence[Mapping[str, Any]], start: Mode, end: float) -> d
         phases.append(
             {
                 "phase": phase,
+                "resumed": bool(report.get("resumed", False)),
                 "start": round(t0, 4),
                 "end": round(t1, 4),
                 "wanted": wanted.value,
@@ -77,13 +81,15 @@ def following(events: Sequence[Mapping[str, Any]], start: Mode, end: float) -> d
                 "latency": None if latency is None else round(latency, 4),
             }
         )
-    counted = [p for p in phases if p["phase"] not in ("prompt", "finish")]
-    latencies = [float(p["latency"]) for p in counted if p["latency"] is not None]
+    counted = {p["phase"] for p in phases} - {"prompt", "finish"}
+    followed = {p["phase"] for p in phases if p["followed"]} & counted
+    first = [p for p in phases if p["phase"] in counted and not p["resumed"]]
+    switched = [float(p["latency"]) for p in first if p["latency"]]
     return {
         "phases": phases,
-        "phases_followed": sum(1 for p in counted if p["followed"]),
+        "phases_followed": len(followed),
         "phases_counted": len(counted),
-        "mean_switch_latency": round(sum(latencies) / len(latencies), 4) if latencies else None,
+        "mean_switch_latency": round(sum(switched) / len(switched), 4) if switched else None,
     }
 
 

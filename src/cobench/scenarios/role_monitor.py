@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from cobench.planning import Mode, other_agents_force
+from cobench.planning import Mode, other_agents_force, read_task_view
 from cobench.planning.roles import (
     Cue,
     CueParams,
@@ -78,14 +78,7 @@ class RoleMonitor:
         episode = self._episode
         snapshot = episode.snapshot()
         undone = [node for node in episode.plans if not _done(snapshot, node)]
-        # Where a pointing hand points: steps nobody has taken, and, for a student robot, the
-        # ones it took (it takes the step pointed at while the hand still points).
-        free = [
-            node
-            for node in undone
-            if _status(snapshot, node) is Status.AVAILABLE
-            or (self.mode is Mode.STUDENT and _owner(snapshot, node) == ROBOT)
-        ]
+        free = pointable_steps(snapshot, self.mode)
         samples = np.array(self._samples, dtype=np.float64).reshape(-1, 3)
         reading = read_cue(
             t,
@@ -149,6 +142,23 @@ def _status(snapshot: Mapping[str, Any], node: str) -> Status:
     return Status(snapshot_node(snapshot, node)["status"])
 
 
+def pointable_steps(snapshot: Mapping[str, Any], mode: Mode) -> list[str]:
+    """The steps a pointing hand may point at: those that could start now (every step they
+    require done) that nobody has taken, and, for a robot in student mode, the ones it took
+    (it takes the step pointed at while the hand still points)."""
+    view = read_task_view(snapshot)
+    return [
+        node
+        for node, leaf in view.leaves.items()
+        if leaf.status is not Status.DONE
+        and view.ready(leaf)
+        and (
+            leaf.status is Status.AVAILABLE
+            or (mode is Mode.STUDENT and _owner(snapshot, node) == ROBOT)
+        )
+    ]
+
+
 def _owner(snapshot: Mapping[str, Any], node: str) -> str | None:
     owner = snapshot_node(snapshot, node).get("owner")
     return None if owner is None else str(owner)
@@ -168,4 +178,4 @@ def _person_has_role(snapshot: Mapping[str, Any], *, finished: bool) -> bool:
     )
 
 
-__all__ = ["RoleMonitor"]
+__all__ = ["RoleMonitor", "pointable_steps"]

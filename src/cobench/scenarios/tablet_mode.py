@@ -80,8 +80,12 @@ class TabletMode:
             policy = self._episode.config.policy.value
             self._refuse(f"the robot's mode is fixed under the {policy} policy")
             return
+        if self._episode.finished:
+            self._refuse("the episode has ended")
+            return
         with self._lock:
             self._pending.append(None if request.mode == AUTO else request.mode)
+            self._refused = None
 
     def _refuse(self, why: str) -> None:
         log.warning("robot mode request refused: %s", why)
@@ -95,8 +99,6 @@ class TabletMode:
             pending, self._pending = self._pending, []
         for mode in pending:
             self._episode.tell_mode(mode)
-            with self._lock:
-                self._refused = None
         self.publish()
 
     def state(self) -> dict[str, Any]:

@@ -39,9 +39,11 @@ POLICIES = {FIXED: Policy.SOCIAL, INFERRED: Policy.ROLES}
 SCENARIOS = ("roles", "fig4", "fig5", "fig6")
 """The role-changing scenario first, then the paper's, where nobody changes role."""
 
-FOLLOWING: tuple[Measure, ...] = (Measure("phases_followed", "phases followed", "", "higher"),)
-"""What the roles scenario compares beyond the team's measures (the switch latency is a
-mean over the phases followed, not paired: it is in the phase table)."""
+FOLLOWING: tuple[Measure, ...] = (
+    Measure("followed_share", "share of phases followed", "", "higher"),
+)
+"""What the roles scenario compares beyond the team's measures (the switch latency, a mean
+over the switches made, is not paired: it is in the phase table)."""
 
 
 def role_episode(scenario: str, episode: int, seed: int, policy: Policy) -> ScenarioConfig:
@@ -59,6 +61,8 @@ def _play(arguments: tuple[str, int, int, str]) -> dict[str, Any]:
     row["switches"] = len(roles.get("switches", ()))
     for name in ("phases_followed", "phases_counted", "mean_switch_latency"):
         row[name] = roles.get(name)
+    counted = roles.get("phases_counted")
+    row["followed_share"] = roles["phases_followed"] / counted if counted else None
     return {
         "scenario": scenario,
         "episode": episode,
@@ -139,17 +143,20 @@ def analyse_roles(
 
 
 def _phase_table(played: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Per phase of the person: how many episodes reached it, in how many the robot followed,
-    and the latencies' median and 90th percentile (s)."""
+    """Per phase of the person (its first stretch): how many episodes reached it, in how many
+    the robot already ran the answering mode, switched to it, or never ran it, and the
+    switches' latency, median and 90th percentile (s)."""
     table = []
     for phase in ("learn", "teach", "work"):
-        seen = [q for p in played for q in p["phases"] if q["phase"] == phase]
-        latencies = [q["latency"] for q in seen if q["latency"] is not None]
+        seen = [q for p in played for q in p["phases"] if q["phase"] == phase and not q["resumed"]]
+        latencies = [q["latency"] for q in seen if q["latency"]]
         table.append(
             {
                 "phase": phase,
                 "reached": len(seen),
-                "followed": sum(q["followed"] for q in seen),
+                "already": sum(q["latency"] == 0 for q in seen),
+                "switched": len(latencies),
+                "not_followed": sum(q["latency"] is None for q in seen),
                 "median_latency": float(np.median(latencies)) if latencies else None,
                 "p90_latency": float(np.percentile(latencies, 90)) if latencies else None,
             }
@@ -182,14 +189,15 @@ def results_markdown(analysis: Mapping[str, Any]) -> str:
             lines += [
                 f"Phases of the person, {who}:",
                 "",
-                "| phase | reached | robot in the answering mode | median latency (s) | "
-                "90th percentile (s) |",
-                "|---|---|---|---|---|",
+                "| phase | reached | already in the answering mode | switched to it | never in it "
+                "| switch latency, median (s) | 90th percentile (s) |",
+                "|---|---|---|---|---|---|---|",
             ]
             for row in entry[key]:
                 median, p90 = row["median_latency"], row["p90_latency"]
                 lines.append(
-                    f"| {row['phase']} | {row['reached']} | {row['followed']} | "
+                    f"| {row['phase']} | {row['reached']} | {row['already']} | "
+                    f"{row['switched']} | {row['not_followed']} | "
                     f"{'-' if median is None else f'{median:.2f}'} | "
                     f"{'-' if p90 is None else f'{p90:.2f}'} |"
                 )

@@ -196,10 +196,16 @@ class CooperativeExecutive:
         mode is the one running).
 
         Student and peer both execute task steps, so a switch between them keeps the held
-        role and the step under way. A switch into or out of instructor mode does not carry
-        over: a lesson is not the step, and a step under way is not a lesson. The arms stop
-        what they were doing and go back to rest, the held role is released, and the new
-        mode's planner decides at once. ``ValueError`` (nothing changed) on an unknown mode.
+        role and the step under way, unless the peer had halted it for a crowded role: a
+        student is not told to go on, so the halted step is aborted and its arm rests (a halt
+        with nothing under way just ends, with a ``resume`` event). A
+        switch into or out of instructor mode carries nothing over: a lesson is not the step,
+        and a step under way is not a lesson. The arms stop what they were doing and go back
+        to rest; a lesson the student has done (its result holds) is completed first; the
+        held role is released, and the lessons' rounds start again. A robot leaving peer mode
+        stops watching the hand stream (only a peer pauses on a stale one). The new mode's
+        planner decides at once. ``ValueError`` (nothing changed) on an unknown mode or a
+        non-finite time.
         """
         try:
             new = Mode(mode)
@@ -214,25 +220,47 @@ class CooperativeExecutive:
             raise ValueError(f"t must be a finite number of seconds, got {t!r}")
         self._t = t = max(float(t), self._t)  # later ticks may not go back before it
         start = len(self.events)
+        why = f"now {new.value} mode"
+        if old is Mode.PEER:
+            self._guards.stop_watching_stream(self.executing)
+        stopped = self._stop_work(t, why) if Mode.INSTRUCTOR in (old, new) or self._halted else 0
+        if self._halted and not stopped:  # halted with nothing under way: the halt ends here
+            self._event("resume", self._held_role(), reason=why)
         if Mode.INSTRUCTOR in (old, new):
-            for arm, job in list(self._jobs.items()):
-                if job.executor.active and job.work is not Work.RETREAT:
-                    job.executor.abort(t)
-                    self._event("abort", job.node, arm=arm, reason=f"now {new.value} mode")
-                    self._retreat(arm, job.node, t)
-            view = self._task_view(self.tree.snapshot())
-            held = next((r.id for r in view.roles if not r.done and self.agent in r.owners), None)
+            for node in list(self._watching):
+                if self._lesson_done(node):
+                    self._complete_lesson(node, why)
+            held = self._held_role()
             if held is not None:
-                self._request("release", held, reason=f"now {new.value} mode")
-            self._watching.clear()
+                self._request("release", held, reason=why)
+            for state in (self._watching, self._next_round, self._rounds, self._anchors):
+                state.clear()
             self._armed.clear()
-            self._next_round.clear()
-            self._anchors.clear()
         self._halted = False
         self.planner = RolePlanner(new, self.planner.params)
         self._next_decision = -math.inf
         self._event("mode", None, mode=new.value, previous=old.value, reason=reason)
         return self.events[start:]
+
+    def _held_role(self) -> str | None:
+        """The role this robot holds and has not finished, as the tree says now."""
+        view = self._task_view(self.tree.snapshot())
+        return next((r.id for r in view.roles if not r.done and self.agent in r.owners), None)
+
+    def _stop_work(self, t: float, why: str) -> int:
+        """Abort every arm's task step, lesson round or approach and send it to rest (an
+        aborted task step is reported failed to the tree, so it may be started again); how
+        many were aborted."""
+        stopped = 0
+        for arm, job in list(self._jobs.items()):
+            if job.executor.active and job.work is not Work.RETREAT:
+                stopped += 1
+                job.executor.abort(t)
+                self._event("abort", job.node, arm=arm, reason=why)
+                if job.work is Work.TASK and job.node is not None:
+                    self._request("fail", job.node, reason=why)
+                self._retreat(arm, job.node, t)
+        return stopped
 
     # -- holds ----------------------------------------------------------------------------
 

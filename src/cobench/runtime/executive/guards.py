@@ -95,6 +95,15 @@ class Guards:
         for holds in self._holds.values():
             (holds.add if stale else holds.discard)("stale")
 
+    def stop_watching_stream(self, executing: str | None) -> None:
+        """The stale-stream guard let go (the robot leaves the mode that watches the stream):
+        a stale stream no longer holds the arms, reported as fresh if it held them."""
+        if self.stale:
+            self._report("fresh", executing)
+        self.stale = False
+        for holds in self._holds.values():
+            holds.discard("stale")
+
     def watch_emergency(self, senses: Senses, executing: str | None) -> None:
         """The emergency stop: every arm held (hold ``emergency_stop``) while
         ``senses.emergency_stop``, reported when it engages and when it is released, with

@@ -51,8 +51,8 @@ INTENT_TOPIC = "/intent/human"
 """The robot's belief about which role the person heads for (peer mode) or which ready step
 the instructor points at (student mode): the JSON of
 ``cobench.planning.intent.belief_message`` (``{"t", "agent", "probabilities",
-"most_likely"}``), published by the demo (both modes) and by the planner node (peer mode)
-with each new belief."""
+"most_likely"}``), published by the demo and by the planner node (both modes) with each new
+belief."""
 
 ROBOT_MODE_TOPIC = "/robot/mode"
 """The robot's mode in the demo: ``{"t", "mode", "source", "pinned", "adjustable",

@@ -52,13 +52,19 @@ def config_of(args: EpisodeOptions) -> ScenarioConfig:
     order = None
     if args.order is not None:
         order = tuple(part.strip() for part in args.order.split(",") if part.strip())
-    return ScenarioConfig(
+    config = ScenarioConfig(
         args.scenario,
         seed=args.seed,
         policy=Policy(args.policy),
         order=order,
         max_time=args.max_time,
     )
+    if config.policy is Policy.ROLES:
+        raise ValueError(
+            "the roles policy switches the executive's mode from the episode's own state: "
+            "a node of its own cannot follow it; run the episode embedded"
+        )
+    return config
 
 
 def summary(config: ScenarioConfig) -> dict[str, Any]:

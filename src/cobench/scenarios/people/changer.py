@@ -7,7 +7,8 @@ They take three roles in turn, each played by the shipped person of that role
    and wait to be shown a step, watch, then do it; the phase ends once a step they took up
    shows done, or after ``patience`` seconds in which nobody showed them anything;
 2. **teach** (an instructor, :class:`~cobench.scenarios.people.instructor.Instructor`): they
-   gesture at the first ready step of the role they did not learn in until it shows done
+   gesture at the first ready step of the role they did not learn in (one who learned
+   nothing: of the role with fewer steps done, the later one on a tie) until it shows done
    (or ``patience`` seconds pass);
 3. **work** (a partner, :class:`~cobench.scenarios.people.partner.Partner`): they take the
    role nobody holds and do it themselves.
@@ -19,8 +20,8 @@ while they wait for a step of the robot's (``prompt``), or with the task not don
 own part over (``finish``), they point at it (as an instructor), then carry on.
 
 Everything they go by is in their view (the world, the arms, the tablet). ``phase`` reports
-mark when each phase starts: the switch latency is measured from them (the robot never sees
-them).
+mark when each phase starts (``resumed`` when they go back to their work after a prompt):
+the switch latency is measured from them (the robot never sees them).
 """
 
 from __future__ import annotations
@@ -119,7 +120,8 @@ class RoleChanger(Person):
             assert self._prompted is not None
             assert self._partner is not None
             if tablet.done(self._prompted):
-                self.phase, self._sub, self._quiet_since = "work", self._partner, None
+                self._quiet_since = None
+                self._start(view, "work", self._partner, resumed=True)
 
     def _quiet_for_long(self, view: PersonView) -> bool:
         """Whether the arms have stood still ``FINISH_AFTER`` seconds (counted from the first
@@ -167,13 +169,20 @@ def _awaited(tablet: Tablet, role: str) -> str | None:
 
 
 def _to_teach(tablet: Tablet, learned: str | None) -> str | None:
-    """The step to show the robot: the first ready undone step of a role other than the one
-    they learned in (of any role if that has none), nobody's but maybe the robot's."""
-    other_first = sorted(
-        tablet.roles, key=lambda role: learned is not None and tablet.role_of(learned) == role
-    )
-    for role in other_first:
-        for step in tablet.steps(role):
+    """The step to show the robot: the first ready undone step (nobody's, or the robot's) of
+    the role they did not learn in; one who learned nothing shows one of the role with fewer
+    steps done, the later role on a tie (the top piece's: the one a person shows first when
+    nobody has shown them anything)."""
+    roles = list(tablet.roles)
+
+    def rank(index: int) -> tuple[bool, int, int]:
+        role = roles[index]
+        learned_here = learned is not None and tablet.role_of(learned) == role
+        done = sum(tablet.done(step) for step in tablet.steps(role))
+        return learned_here, done, -index
+
+    for index in sorted(range(len(roles)), key=rank):
+        for step in tablet.steps(roles[index]):
             node = tablet.nodes[step]
             ready = all(tablet.done(p) for p in node.preconditions)
             if not tablet.done(step) and ready and tablet.owner(step) in (None, "robot"):

@@ -505,7 +505,8 @@ function readMode(data) {
 /** The mode, where it came from, and buttons that only a robot of the roles policy takes. */
 function showMode(mode) {
   document.getElementById("mode-now").textContent = mode.mode;
-  const from = mode.pinned ? MODE_SOURCES.tablet : MODE_SOURCES[mode.source] || mode.source;
+  let from = mode.pinned ? MODE_SOURCES.tablet : MODE_SOURCES[mode.source] || mode.source;
+  if (!mode.pinned && mode.source === "tablet") from += "; inference may change it";
   document.getElementById("mode-source").textContent = `(${from})`;
   for (const button of document.querySelectorAll("#mode-buttons button")) {
     button.disabled = !mode.adjustable;
